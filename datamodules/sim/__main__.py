@@ -1,0 +1,67 @@
+"""``python -m datamodules.sim generate ...``: make LMDrive-layout routes with the embedded simulator."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from datamodules.sim.errors import SimError
+from datamodules.sim.presets import PRESETS, get_preset
+from datamodules.sim.towns import TOWNS
+
+
+def _resolution(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WxH such as 256x192, got {text!r}") from None
+    return w, h
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m datamodules.sim", description=__doc__)
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    gen = sub.add_parser("generate", help="simulate and write routes in the LMDrive layout")
+    gen.add_argument("--out", type=Path, required=True, help="dataset root to write")
+    gen.add_argument("--preset", default="quick", help=f"one of {', '.join(PRESETS)} (default quick)")
+    gen.add_argument("--routes", type=int, help="number of routes (default: the preset's)")
+    gen.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
+    gen.add_argument("--workers", type=int, default=1, help="parallel worker processes (default 1)")
+    gen.add_argument(
+        "--towns", nargs="+", help=f"town presets: {', '.join(f'{t.name}/{t.town_id}' for t in TOWNS)}"
+    )
+    gen.add_argument("--weathers", nargs="+", type=int, help="weather ids (default: the preset's)")
+    gen.add_argument("--resolution", type=_resolution, help="per-view WxH (default: the preset's)")
+    gen.add_argument("--no-masks", action="store_true", help="skip the per-view instance-id masks")
+    gen.add_argument("--quiet", action="store_true", help="no progress bar")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from datamodules.sim.generate import generate
+
+    try:
+        preset = get_preset(args.preset).with_overrides(
+            routes=args.routes,
+            towns=tuple(args.towns) if args.towns else None,
+            weathers=tuple(args.weathers) if args.weathers else None,
+            resolution=args.resolution,
+            masks=False if args.no_masks else None,
+        )
+        summary = generate(args.out, preset, args.seed, args.workers, progress=not args.quiet)
+    except SimError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted: complete routes were kept, partial ones removed", file=sys.stderr)
+        return 130
+    print(json.dumps(summary, indent=2))
+    print(f"wrote {summary['routes_kept']} routes ({summary['frames']} frames) to {args.out}")
+    return 0 if summary["routes_kept"] > 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
