@@ -107,6 +107,41 @@ def intrinsics(width: int, height: int, fov_deg: float = 100.0) -> np.ndarray:
     return np.array([[f, 0.0, width / 2.0], [0.0, f, height / 2.0], [0.0, 0.0, 1.0]])
 
 
+def ego_to_camera(points_ego: np.ndarray, cam: Camera) -> np.ndarray:
+    """Canonical ego-frame points ``[N, 3]`` into a camera's frame (x forward, y left, z up)."""
+    p = np.asarray(points_ego, dtype=np.float64).reshape(-1, 3) - np.array([cam.x, -cam.y, cam.z])
+    c, s = math.cos(cam.yaw_ego_rad), math.sin(cam.yaw_ego_rad)
+    return np.stack([c * p[:, 0] + s * p[:, 1], -s * p[:, 0] + c * p[:, 1], p[:, 2]], axis=-1)
+
+
+def project_to_image(
+    points_ego: np.ndarray, cam: Camera, width: int, height: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel coordinates ``[N, 2]`` (u right, v down, origin at the top-left corner) and depth
+    along the camera axis ``[N]``; points behind the camera get NaN pixels."""
+    pc = ego_to_camera(points_ego, cam)
+    k = intrinsics(width, height, cam.fov_deg)
+    depth = pc[:, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = k[0, 2] - k[0, 0] * pc[:, 1] / depth
+        v = k[1, 2] - k[1, 1] * pc[:, 2] / depth
+    behind = depth <= 0
+    u[behind] = np.nan
+    v[behind] = np.nan
+    return np.stack([u, v], axis=-1), depth
+
+
+def box_corners(x, y, yaw, length, width, z_bottom, height) -> np.ndarray:
+    """The 8 corners ``[8, 3]`` of an upright box in whichever frame (x, y, yaw) are given."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    out = []
+    for dx in (-length / 2, length / 2):
+        for dy in (-width / 2, width / 2):
+            for z in (z_bottom, z_bottom + height):
+                out.append((x + c * dx - s * dy, y + s * dx + c * dy, z))
+    return np.asarray(out, dtype=np.float64)
+
+
 def rig_as_json() -> list[dict]:
     """The rig as written to ``meta.json``."""
     return [

@@ -128,6 +128,7 @@ class EpisodeSpec:
     max_frames: int
     min_frames: int
     warmup_s: float
+    route_edges: tuple[str, ...] | None = None
 
 
 def _vehicle_kind(type_id: str) -> str:
@@ -220,6 +221,66 @@ class TownNetwork:
         return RoadOption.STRAIGHT
 
 
+def sumo_args(net_file: Path, additional: Path, trips: list[Path], seed: int, log: Path) -> list[str]:
+    """SUMO's options for a route: 10 Hz steps, collisions reported not resolved, all
+    demand loaded up front."""
+    args = [
+        "sumo",
+        "--net-file",
+        str(net_file),
+        "--additional-files",
+        str(additional),
+        "--step-length",
+        f"{STEP_S}",
+        "--seed",
+        str(seed % 2**31),
+        "--no-step-log",
+        "true",
+        "--no-warnings",
+        "true",
+        "--duration-log.disable",
+        "true",
+        "--collision.action",
+        "warn",
+        "--collision.check-junctions",
+        "true",
+        "--ignore-route-errors",
+        "true",
+        "--time-to-teleport",
+        "90",
+        "--pedestrian.model",
+        "striping",
+        "--lanechange.duration",
+        "2",
+        "--default.action-step-length",
+        "0.1",
+        # Load all demand at start: nothing is parsed after the types are gone at close.
+        "--route-steps",
+        "0",
+        "--error-log",
+        str(log),
+    ]
+    if trips:
+        args += ["--route-files", ",".join(str(t) for t in trips)]
+    return args
+
+
+def start_sumo(net_file: Path, scratch: Path, seed: int, densities: Densities, end_s: float) -> None:
+    """Write the route's demand and start the process's libsumo instance on it."""
+    files = write_demand(net_file, scratch, seed, end_s, densities)
+    args = sumo_args(net_file, files[0], files[1:], seed, scratch / "sumo.log")
+    try:
+        libsumo.start(args)
+    except Exception as exc:  # libsumo raises its own TraCIException/FatalTraCIError types
+        log = scratch / "sumo.log"
+        detail = log.read_text().strip()[-300:] if log.exists() else ""
+        raise SimError(
+            f"SUMO could not start on {net_file}: {exc} {detail}".strip(),
+            "delete the town cache (RU_SIDECAR_CACHE or ~/.cache/ru_sidecar/towns) so the "
+            "network is rebuilt, or reinstall eclipse-sumo and libsumo",
+        ) from exc
+
+
 def _sumo_light_state(ch: str) -> LightState:
     if ch in "gG":
         return LightState.GREEN
@@ -248,56 +309,11 @@ class EpisodeRunner:
 
     def _start(self) -> None:
         end = self.spec.warmup_s + DEPART_TIMEOUT_S + self.spec.max_frames * STEP_S + 10.0
-        files = write_demand(self.spec.net_file, self.scratch, self.spec.seed, end, self.spec.densities)
-        vtypes, trips = files[0], files[1:]
-        args = [
-            "sumo",
-            "--net-file",
-            str(self.spec.net_file),
-            "--additional-files",
-            str(vtypes),
-            "--route-files",
-            ",".join(str(t) for t in trips),
-            "--step-length",
-            f"{STEP_S}",
-            "--seed",
-            str(self.spec.seed % 2**31),
-            "--no-step-log",
-            "true",
-            "--no-warnings",
-            "true",
-            "--duration-log.disable",
-            "true",
-            "--collision.action",
-            "warn",
-            "--collision.check-junctions",
-            "true",
-            "--ignore-route-errors",
-            "true",
-            "--time-to-teleport",
-            "90",
-            "--pedestrian.model",
-            "striping",
-            "--lanechange.duration",
-            "2",
-            "--default.action-step-length",
-            "0.1",
-            # Load all demand at start: nothing is parsed after the types are gone at close.
-            "--route-steps",
-            "0",
-            "--error-log",
-            str(self.scratch / "sumo.log"),
-        ]
-        try:
-            libsumo.start(args)
-        except Exception as exc:  # libsumo raises its own TraCIException/FatalTraCIError types
-            raise SimError(
-                f"SUMO could not start on {self.spec.net_file}: {exc}",
-                "delete the town cache (RU_SIDECAR_CACHE) so the network is rebuilt, "
-                "or reinstall eclipse-sumo and libsumo",
-            ) from exc
+        start_sumo(self.spec.net_file, self.scratch, self.spec.seed, self.spec.densities, end)
 
     def _choose_route(self) -> list[str]:
+        if self.spec.route_edges:
+            return list(self.spec.route_edges)
         edges = self.town.drivable_edges()
         lo, hi = self.spec.route_length_m
         for _ in range(200):

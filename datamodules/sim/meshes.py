@@ -19,6 +19,8 @@ PAINT_TAILLAMP = 4.0
 PAINT_SIGNAL_RED = 5.0
 PAINT_SIGNAL_YELLOW = 6.0
 PAINT_SIGNAL_GREEN = 7.0
+# Drawn under the actor but not part of it: the instance mask shows the ground there.
+PAINT_SHADOW = 9.0
 
 # Vertex layout shared with the renderer: position 3, normal 3, colour 3, paint 1.
 VERTEX_FLOATS = 10
@@ -79,7 +81,8 @@ SHADOW = (0.03, 0.03, 0.03)
 
 def _shadow(scale: float = 1.08) -> np.ndarray:
     s = 0.5 * scale
-    return quad([(-s, -s, 0.02), (s, -s, 0.02), (s, s, 0.02), (-s, s, 0.02)], (0, 0, 1), SHADOW)
+    corners = [(-s, -s, 0.02), (s, -s, 0.02), (s, s, 0.02), (-s, s, 0.02)]
+    return quad(corners, (0, 0, 1), SHADOW, PAINT_SHADOW)
 
 
 def _wheels(xs: tuple[float, ...], radius_z: float, width_y: float = 0.12) -> list[np.ndarray]:
@@ -183,8 +186,8 @@ def pedestrian() -> np.ndarray:
         box((0.0, -0.2, 0.24), (0.5, 0.3, 0.48), (1, 1, 1), PAINT_SECONDARY),
         box((0.0, 0.2, 0.24), (0.5, 0.3, 0.48), (1, 1, 1), PAINT_SECONDARY),
         box((0.0, 0.0, 0.63), (0.6, 0.8, 0.32), (1, 1, 1), PAINT_PRIMARY),
-        box((0.0, -0.5, 0.62), (0.35, 0.2, 0.28), (1, 1, 1), PAINT_PRIMARY),
-        box((0.0, 0.5, 0.62), (0.35, 0.2, 0.28), (1, 1, 1), PAINT_PRIMARY),
+        box((0.0, -0.4, 0.62), (0.35, 0.2, 0.28), (1, 1, 1), PAINT_PRIMARY),
+        box((0.0, 0.4, 0.62), (0.35, 0.2, 0.28), (1, 1, 1), PAINT_PRIMARY),
         box((0.0, 0.0, 0.87), (0.6, 0.45, 0.14), SKIN),
         box((-0.05, 0.0, 0.95), (0.65, 0.5, 0.03), DARK),
     ]

@@ -59,7 +59,7 @@ PRESETS: dict[str, DatasetPreset] = {
         route_length_m=(80.0, 200.0),
         max_frames=64,
         min_frames=40,
-        warmup_s=40.0,
+        warmup_s=60.0,
     ),
     "quick": DatasetPreset(
         name="quick",

@@ -164,7 +164,7 @@ void main() {
     } else if (paint == 4) {
         if (i_state > 0.5) { col = vec3(1.0, 0.1, 0.08); v_emissive = 1.0; }
         else if (night == 1) { col = vec3(0.6, 0.05, 0.04); v_emissive = 1.0; }
-    } else if (paint >= 5) {
+    } else if (paint >= 5 && paint <= 7) {
         int lamp = paint - 5;
         if (int(i_state + 0.5) == lamp) {
             col = lamp == 0 ? vec3(1.0, 0.12, 0.08) : (lamp == 1 ? vec3(1.0, 0.75, 0.05) : vec3(0.1, 1.0, 0.35));
@@ -174,7 +174,7 @@ void main() {
         }
     }
     v_color = col;
-    v_id = uint(i_id + 0.5);
+    v_id = paint == 9 ? 0u : uint(i_id + 0.5);
     gl_Position = view_proj * vec4(world, 1.0);
 }
 """

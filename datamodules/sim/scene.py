@@ -168,7 +168,7 @@ def _dashes(shape: np.ndarray, dash: float, gap: float) -> list[np.ndarray]:
 
 
 def _is_sidewalk(lane) -> bool:
-    return lane.getPermissions() == {"pedestrian"} or lane.allows("pedestrian") and not lane.allows("passenger")
+    return lane.allows("pedestrian") and not lane.allows("passenger")
 
 
 class _Occupancy:
@@ -330,10 +330,7 @@ def _markings(edge) -> list[np.ndarray]:
     left = road[-1]
     shape = np.asarray(left.getShape())[:, :2]
     line = _offset_polyline(shape, left.getWidth() / 2.0 - 0.12)
-    two_way = any(e.getToNode() is edge.getFromNode() for e in edge.getToNode().getOutgoing()) and any(
-        e.getFromNode() is edge.getToNode() and e.getToNode() is edge.getFromNode()
-        for e in edge.getToNode().getOutgoing()
-    )
+    two_way = any(e.getToNode() is edge.getFromNode() for e in edge.getToNode().getOutgoing())
     out.append(_strip(line, MARKING_W, MARKING_Z, YELLOW if two_way else WHITE))
     right = road[0]
     shape = np.asarray(right.getShape())[:, :2]
