@@ -1,10 +1,10 @@
 <?xml version="1.0" encoding="UTF-8"?>
 
-<!-- generated on 2026-12-12 10:23:46.168874 by Eclipse SUMO __main__.py v1.28.0
+<!-- generated on 2026-12-12 10:24:59.724097 by Eclipse SUMO __main__.py v1.28.0
 <configuration>
-    <net-file value="/tmp/pytest-of-root/pytest-4/town-cache0/towns/town01_grid_0c5264547428/town.net.xml"/>
-    <additional-files value="/tmp/ru-sidecar-sumo-ioz5atf7/vtypes.add.xml"/>
-    <output-trip-file value="/tmp/ru-sidecar-sumo-ioz5atf7/pedestrians.trips.xml"/>
+    <net-file value="/tmp/pytest-of-root/pytest-9/town-cache0/towns/town01_grid_0c5264547428/town.net.xml"/>
+    <additional-files value="/tmp/ru-sidecar-sumo-01plea8n/vtypes.add.xml"/>
+    <output-trip-file value="/tmp/ru-sidecar-sumo-01plea8n/pedestrians.trips.xml"/>
     <persons value="True"/>
     <prefix value="p"/>
     <trip-attributes value="type=&quot;walker&quot; departPos=&quot;random&quot;"/>
@@ -17,13 +17,13 @@
 </configuration>
 -->
 
-<!-- generated on 2026-12-12T10:23:46.153482+00:00 by Eclipse SUMO duarouter 1.28.0
+<!-- generated on 2026-12-12T10:24:59.707754+00:00 by Eclipse SUMO duarouter 1.28.0
 <duarouterConfiguration xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" xsi:noNamespaceSchemaLocation="http://sumo.dlr.de/xsd/duarouterConfiguration.xsd">
 
     <input>
-        <net-file value="/tmp/pytest-of-root/pytest-4/town-cache0/towns/town01_grid_0c5264547428/town.net.xml"/>
-        <additional-files value="/tmp/ru-sidecar-sumo-ioz5atf7/vtypes.add.xml"/>
-        <route-files value="/tmp/ru-sidecar-sumo-ioz5atf7/pedestrians.trips.xml"/>
+        <net-file value="/tmp/pytest-of-root/pytest-9/town-cache0/towns/town01_grid_0c5264547428/town.net.xml"/>
+        <additional-files value="/tmp/ru-sidecar-sumo-01plea8n/vtypes.add.xml"/>
+        <route-files value="/tmp/ru-sidecar-sumo-01plea8n/pedestrians.trips.xml"/>
     </input>
 
     <output>

@@ -69,7 +69,8 @@ def test_nan_theta_is_zero_as_in_lmdrive():
     assert clean_compass(None) == 0.0
     gps0 = np.array([0.0, 0.0])
     np.testing.assert_allclose(
-        gps_to_ego(np.array([3.0, 0.0]), gps0, float("nan")), gps_to_ego(np.array([3.0, 0.0]), gps0, 0.0)
+        gps_to_ego(np.array([3.0, 0.0]), gps0, float("nan")),
+        gps_to_ego(np.array([3.0, 0.0]), gps0, 0.0),
     )
 
 
@@ -89,7 +90,9 @@ def test_world_and_gps_paths_agree():
     pts_sumo = np.array([[55.0, 61.0], [40.0, 70.0], [50.0, 50.0]])
     world = np.array([sumo_to_world(*p) for p in pts_sumo])
     gps = np.stack(world_to_gps(world[:, 0], world[:, 1]), axis=1)
-    np.testing.assert_allclose(world_to_ego(world, np.array(w0), yaw_c), gps_to_ego(gps, gps0, theta), atol=1e-9)
+    np.testing.assert_allclose(
+        world_to_ego(world, np.array(w0), yaw_c), gps_to_ego(gps, gps0, theta), atol=1e-9
+    )
 
 
 def test_commands():

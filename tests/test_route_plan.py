@@ -75,7 +75,10 @@ def test_dense_plan_options_spread_before_junction():
 
 
 def test_lane_change_marks_change_option():
-    shapes = {"e_1": np.array([[0.0, 0.0], [100.0, 0.0]]), "e_2": np.array([[0.0, 3.2], [100.0, 3.2]])}
+    shapes = {
+        "e_1": np.array([[0.0, 0.0], [100.0, 0.0]]),
+        "e_2": np.array([[0.0, 3.2], [100.0, 3.2]]),
+    }
     visits = [LaneVisit("e_1", 0.0, 45.0), LaneVisit("e_2", 55.0, 100.0, RoadOption.CHANGELANELEFT)]
     plan = build_dense_plan(visits, shapes)
     change = np.nonzero(plan.options == int(RoadOption.CHANGELANELEFT))[0]

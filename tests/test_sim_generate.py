@@ -42,7 +42,10 @@ def test_layout_and_counts(tiny_dataset):
         meta = json.loads((route / "meta.json").read_text())
         n = meta["num_frames"]
         assert int(line.split()[1]) == n >= MIN_ROUTE_FRAMES
-        assert route.name.startswith(f"routes_{meta['town']}_") and f"_w{meta['weather_id']}_" in route.name
+        assert (
+            route.name.startswith(f"routes_{meta['town']}_")
+            and f"_w{meta['weather_id']}_" in route.name
+        )
         for folder in [f"rgb_{v}" for v in VIEWS]:
             files = sorted((route / folder).iterdir())
             assert [f.name for f in files] == [f"{i:04d}.jpg" for i in range(n)]
@@ -56,13 +59,29 @@ def test_layout_and_counts(tiny_dataset):
             w, h = preset.resolution
             assert im.size == (w, 4 * h)
         m = _load(route, "measurements", 0)
-        for key in ("x", "y", "theta", "speed", "gps_x", "gps_y", "command", "x_command", "y_command",
-                    "future_waypoints", "weather_id", "weather", "is_junction", "should_brake"):
+        for key in (
+            "x",
+            "y",
+            "theta",
+            "speed",
+            "gps_x",
+            "gps_y",
+            "command",
+            "x_command",
+            "y_command",
+            "future_waypoints",
+            "weather_id",
+            "weather",
+            "is_junction",
+            "should_brake",
+        ):
             assert key in m
         assert m["weather_id"] == meta["weather_id"]
         assert 1 <= len(m["future_waypoints"]) <= 50
     assert not list(root.glob(".tmp-*"))
-    assert summary["frames"] == sum(json.loads((r / "meta.json").read_text())["num_frames"] for r in routes)
+    assert summary["frames"] == sum(
+        json.loads((r / "meta.json").read_text())["num_frames"] for r in routes
+    )
 
 
 def test_ego_displacement_matches_speed(tiny_dataset):
@@ -88,11 +107,19 @@ def test_world_gps_theta_to_ego_frame(tiny_dataset):
             m0, m1 = _load(route, "measurements", i), _load(route, "measurements", i + 5)
             if m0["speed"] < 2.0 or m1["speed"] < 2.0:
                 continue
-            local = gps_to_ego(np.array([m1["gps_x"], m1["gps_y"]]), np.array([m0["gps_x"], m0["gps_y"]]), m0["theta"])[0]
+            local = gps_to_ego(
+                np.array([m1["gps_x"], m1["gps_y"]]),
+                np.array([m0["gps_x"], m0["gps_y"]]),
+                m0["theta"],
+            )[0]
             travelled = math.hypot(m1["x"] - m0["x"], m1["y"] - m0["y"])
             assert local[0] > 0.8 * travelled
             assert abs(local[1]) < 0.5 * travelled + 0.2
-            world = world_to_ego(np.array([m1["x"], m1["y"]]), np.array([m0["x"], m0["y"]]), m0["theta"] - math.pi / 2)
+            world = world_to_ego(
+                np.array([m1["x"], m1["y"]]),
+                np.array([m0["x"], m0["y"]]),
+                m0["theta"] - math.pi / 2,
+            )
             np.testing.assert_allclose(world[0], local, atol=1e-3)
             # The route's future waypoints lie ahead as well.
             fw = np.array(m0["future_waypoints"])[:, :2]
@@ -124,7 +151,9 @@ def test_boxes_agree_with_instance_masks(tiny_dataset):
                 centre = world_to_ego(np.array(a["loc"][:2]), ego_xy, yaw_c)[0]
                 ori = world_to_ego(np.array(a["ori"][:2]), np.zeros(2), yaw_c)[0]
                 yaw = math.atan2(ori[1], ori[0])
-                corners = box_corners(centre[0], centre[1], yaw, 2 * a["box"][0], 2 * a["box"][1], 0.0, info["height"])
+                corners = box_corners(
+                    centre[0], centre[1], yaw, 2 * a["box"][0], 2 * a["box"][1], 0.0, info["height"]
+                )
                 for v, cam in enumerate(CAMERA_RIG):
                     view = ids[v * h : (v + 1) * h]
                     rows, cols = np.nonzero(view == int(key))

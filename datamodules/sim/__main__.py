@@ -25,12 +25,16 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="cmd", required=True)
     gen = sub.add_parser("generate", help="simulate and write routes in the LMDrive layout")
     gen.add_argument("--out", type=Path, required=True, help="dataset root to write")
-    gen.add_argument("--preset", default="quick", help=f"one of {', '.join(PRESETS)} (default quick)")
+    gen.add_argument(
+        "--preset", default="quick", help=f"one of {', '.join(PRESETS)} (default quick)"
+    )
     gen.add_argument("--routes", type=int, help="number of routes (default: the preset's)")
     gen.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
     gen.add_argument("--workers", type=int, default=1, help="parallel worker processes (default 1)")
     gen.add_argument(
-        "--towns", nargs="+", help=f"town presets: {', '.join(f'{t.name}/{t.town_id}' for t in TOWNS)}"
+        "--towns",
+        nargs="+",
+        help=f"town presets: {', '.join(f'{t.name}/{t.town_id}' for t in TOWNS)}",
     )
     gen.add_argument("--weathers", nargs="+", type=int, help="weather ids (default: the preset's)")
     gen.add_argument("--resolution", type=_resolution, help="per-view WxH (default: the preset's)")

@@ -42,7 +42,9 @@ VEHICLE_KINDS: tuple[VehicleKind, ...] = (
     VehicleKind("truck", "truck", 8.2, 2.50, 3.40, 0.06, max_speed=25.0, accel=1.3, decel=4.0),
     VehicleKind("bus", "bus", 11.5, 2.55, 3.20, 0.04, max_speed=22.0, accel=1.2, decel=4.0),
 )
-BICYCLE = VehicleKind("bicycle", "bicycle", 1.8, 0.65, 1.75, 1.0, max_speed=6.0, accel=1.2, decel=3.0)
+BICYCLE = VehicleKind(
+    "bicycle", "bicycle", 1.8, 0.65, 1.75, 1.0, max_speed=6.0, accel=1.2, decel=3.0
+)
 EGO = VehicleKind("ego", "passenger", 4.6, 1.85, 1.45, 0.0)
 PEDESTRIAN_SIZE = (0.35, 0.55, 1.75)
 
@@ -59,7 +61,7 @@ def _vtype(kind: VehicleKind, extra: str = "") -> str:
 
 def vtypes_xml() -> str:
     """The additional file with every vehicle and person type the towns use."""
-    lines = ['<additional>', '    <vTypeDistribution id="vehmix">']
+    lines = ["<additional>", '    <vTypeDistribution id="vehmix">']
     for kind in VEHICLE_KINDS:
         lines.append("    " + _vtype(kind, f' probability="{kind.share}" speedDev="0.1"'))
     lines.append("    </vTypeDistribution>")

@@ -146,7 +146,15 @@ class TownNetwork:
 
     def __init__(self, net_file: Path):
         self.net_file = net_file
-        self.net = sumolib.net.readNet(str(net_file), withInternal=True, withPedestrianConnections=True)
+        try:
+            self.net = sumolib.net.readNet(
+                str(net_file), withInternal=True, withPedestrianConnections=True
+            )
+        except Exception as exc:  # sumolib raises whatever its XML parser raises
+            raise SimError(
+                f"the town network {net_file} cannot be read: {exc}",
+                f"delete {net_file.parent} so the town is rebuilt on the next run",
+            ) from exc
         self.lane_shapes: dict[str, np.ndarray] = {}
         for edge in self.net.getEdges(withInternal=True):
             for lane in edge.getLanes():
@@ -221,7 +229,9 @@ class TownNetwork:
         return RoadOption.STRAIGHT
 
 
-def sumo_args(net_file: Path, additional: Path, trips: list[Path], seed: int, log: Path) -> list[str]:
+def sumo_args(
+    net_file: Path, additional: Path, trips: list[Path], seed: int, log: Path
+) -> list[str]:
     """SUMO's options for a route: 10 Hz steps, collisions reported not resolved, all
     demand loaded up front."""
     args = [
@@ -265,7 +275,9 @@ def sumo_args(net_file: Path, additional: Path, trips: list[Path], seed: int, lo
     return args
 
 
-def start_sumo(net_file: Path, scratch: Path, seed: int, densities: Densities, end_s: float) -> None:
+def start_sumo(
+    net_file: Path, scratch: Path, seed: int, densities: Densities, end_s: float
+) -> None:
     """Write the route's demand and start the process's libsumo instance on it."""
     files = write_demand(net_file, scratch, seed, end_s, densities)
     args = sumo_args(net_file, files[0], files[1:], seed, scratch / "sumo.log")
@@ -407,7 +419,9 @@ class EpisodeRunner:
             libsumo.VAR_SIGNALS: libsumo.vehicle.getSignals(EGO_ID),
         }
         ego = self._vehicle(EGO_ID, ego_vals)
-        actors = [self._vehicle(vid, vals) for vid, vals in sorted(vehicles.items()) if vid != EGO_ID]
+        actors = [
+            self._vehicle(vid, vals) for vid, vals in sorted(vehicles.items()) if vid != EGO_ID
+        ]
         actors += [self._person(pid, vals) for pid, vals in sorted(persons.items())]
         leader = libsumo.vehicle.getLeader(EGO_ID, LEAD_RADIUS_M)
         leader_id, leader_gap, leader_kind = None, None, None
@@ -560,7 +574,10 @@ class EpisodeRunner:
             candidates = [c for c in lane.getOutgoing() if c.getTo() is next_edge]
             if not candidates:
                 candidates = [
-                    c for other in lane.getEdge().getLanes() for c in other.getOutgoing() if c.getTo() is next_edge
+                    c
+                    for other in lane.getEdge().getLanes()
+                    for c in other.getOutgoing()
+                    if c.getTo() is next_edge
                 ]
             if not candidates:
                 break

@@ -162,7 +162,9 @@ def run_route(job: RouteJob) -> dict:
         finally:
             shutil.rmtree(scratch, ignore_errors=True)
             timing["sumo_s"] += time.perf_counter() - t0
-        return _write_route(job, town, weather, renderer, episode, rseed, attempt, discarded, timing)
+        return _write_route(
+            job, town, weather, renderer, episode, rseed, attempt, discarded, timing
+        )
     return {"kept": False, "discarded": dict(discarded), "timing": dict(timing), "frames": 0}
 
 
@@ -295,7 +297,9 @@ def _atomic_write(path: Path, text: str) -> None:
     tmp.replace(path)
 
 
-def summarize(results: list[dict], preset: DatasetPreset, seed: int, seconds: float, workers: int) -> dict:
+def summarize(
+    results: list[dict], preset: DatasetPreset, seed: int, seconds: float, workers: int
+) -> dict:
     kept = [r for r in results if r.get("kept")]
     frames = sum(r["frames"] for r in kept)
     discarded = Counter()
@@ -309,7 +313,10 @@ def summarize(results: list[dict], preset: DatasetPreset, seed: int, seconds: fl
     for r in results:
         timing.update(r.get("timing", {}))
     per_frame = {c: round(actors[c] / frames, 3) if frames else 0.0 for c in CLASSES}
-    shares = {k: round(flags[k] / frames, 4) if frames else 0.0 for k in ("lead_vehicle", "red_light_wait", "vru_yield")}
+    shares = {
+        k: round(flags[k] / frames, 4) if frames else 0.0
+        for k in ("lead_vehicle", "red_light_wait", "vru_yield")
+    }
     generated = sum(r["frames"] for r in kept if not r.get("skipped"))
     return {
         "preset": preset.name,
@@ -334,23 +341,31 @@ def summarize(results: list[dict], preset: DatasetPreset, seed: int, seconds: fl
         "resolution": list(preset.resolution),
         "towns": list(preset.towns),
         "weathers": list(preset.weathers),
-        "versions": {"simulator": SIM_VERSION, "sumo": sumo_version(), "git_revision": git_revision()},
+        "versions": {
+            "simulator": SIM_VERSION,
+            "sumo": sumo_version(),
+            "git_revision": git_revision(),
+        },
     }
 
 
-def generate(out: Path, preset: DatasetPreset, seed: int, workers: int = 1, progress: bool = True) -> dict:
+def generate(
+    out: Path, preset: DatasetPreset, seed: int, workers: int = 1, progress: bool = True
+) -> dict:
     """Generate ``preset.routes`` routes into ``out``; returns the summary (also written there)."""
     from tqdm import tqdm
 
     from datamodules.sim.renderer import create_context
 
     if workers < 1:
-        raise SimError(f"--workers must be at least 1, got {workers}", "pass --workers N with N >= 1")
+        raise SimError(
+            f"--workers must be at least 1, got {workers}", "pass --workers N with N >= 1"
+        )
     out = Path(out)
-    _check_output(out)
     create_context().release()
     for name in preset.towns:
-        build_town(get_town(name))
+        TownNetwork(build_town(get_town(name)))
+    _check_output(out)
     _clean_partial(out)
     jobs = [RouteJob(i, seed, preset, out) for i in range(preset.routes)]
     results: list[dict] = []
@@ -382,4 +397,6 @@ def generate(out: Path, preset: DatasetPreset, seed: int, workers: int = 1, prog
 def _progress(bar, results: list[dict]) -> None:
     bar.update(1)
     kept = sum(1 for r in results if r.get("kept"))
-    bar.set_postfix(kept=kept, failed=len(results) - kept, frames=sum(r.get("frames", 0) for r in results))
+    bar.set_postfix(
+        kept=kept, failed=len(results) - kept, frames=sum(r.get("frames", 0) for r in results)
+    )

@@ -197,11 +197,20 @@ def pedestrian() -> np.ndarray:
 def signal_head() -> np.ndarray:
     """A three-lamp head facing +x: unit box is 0.35 m x 0.35 m x 1.0 m."""
     parts = [box((0.0, 0.0, 0.5), (1.0, 1.0, 1.0), DARK)]
-    for paint, z in ((PAINT_SIGNAL_RED, 0.8), (PAINT_SIGNAL_YELLOW, 0.5), (PAINT_SIGNAL_GREEN, 0.2)):
+    for paint, z in (
+        (PAINT_SIGNAL_RED, 0.8),
+        (PAINT_SIGNAL_YELLOW, 0.5),
+        (PAINT_SIGNAL_GREEN, 0.2),
+    ):
         y0, y1, dz = -0.3, 0.3, 0.12
         parts.append(
             quad(
-                [(0.501, y0, z - dz), (0.501, y1, z - dz), (0.501, y1, z + dz), (0.501, y0, z + dz)],
+                [
+                    (0.501, y0, z - dz),
+                    (0.501, y1, z - dz),
+                    (0.501, y1, z + dz),
+                    (0.501, y0, z + dz),
+                ],
                 (1, 0, 0),
                 (0.1, 0.1, 0.1),
                 paint,

@@ -28,7 +28,9 @@ class DatasetPreset:
 
     def __post_init__(self) -> None:
         if self.routes < 1:
-            raise SimError(f"--routes must be at least 1, got {self.routes}", "pass --routes N with N >= 1")
+            raise SimError(
+                f"--routes must be at least 1, got {self.routes}", "pass --routes N with N >= 1"
+            )
         w, h = self.resolution
         if w < 32 or h < 24 or w > 4096 or h > 4096:
             raise SimError(

@@ -31,21 +31,44 @@ MAX_INSTANCES = 4096
 
 VEHICLE_PALETTE = np.array(
     [
-        (0.92, 0.92, 0.9), (0.08, 0.08, 0.09), (0.62, 0.63, 0.65), (0.38, 0.39, 0.41),
-        (0.65, 0.08, 0.07), (0.1, 0.2, 0.5), (0.05, 0.09, 0.2), (0.12, 0.3, 0.16),
-        (0.72, 0.66, 0.52), (0.85, 0.7, 0.1), (0.45, 0.2, 0.1), (0.3, 0.5, 0.7),
+        (0.92, 0.92, 0.9),
+        (0.08, 0.08, 0.09),
+        (0.62, 0.63, 0.65),
+        (0.38, 0.39, 0.41),
+        (0.65, 0.08, 0.07),
+        (0.1, 0.2, 0.5),
+        (0.05, 0.09, 0.2),
+        (0.12, 0.3, 0.16),
+        (0.72, 0.66, 0.52),
+        (0.85, 0.7, 0.1),
+        (0.45, 0.2, 0.1),
+        (0.3, 0.5, 0.7),
     ],
     dtype=np.float32,
 )
 CLOTHES_PALETTE = np.array(
     [
-        (0.8, 0.1, 0.1), (0.1, 0.3, 0.8), (0.9, 0.8, 0.2), (0.15, 0.6, 0.25), (0.9, 0.9, 0.9),
-        (0.1, 0.1, 0.1), (0.6, 0.3, 0.7), (0.95, 0.5, 0.1), (0.4, 0.7, 0.9), (0.55, 0.35, 0.2),
+        (0.8, 0.1, 0.1),
+        (0.1, 0.3, 0.8),
+        (0.9, 0.8, 0.2),
+        (0.15, 0.6, 0.25),
+        (0.9, 0.9, 0.9),
+        (0.1, 0.1, 0.1),
+        (0.6, 0.3, 0.7),
+        (0.95, 0.5, 0.1),
+        (0.4, 0.7, 0.9),
+        (0.55, 0.35, 0.2),
     ],
     dtype=np.float32,
 )
 TROUSERS_PALETTE = np.array(
-    [(0.1, 0.12, 0.25), (0.15, 0.15, 0.15), (0.35, 0.3, 0.22), (0.25, 0.25, 0.3), (0.5, 0.45, 0.35)],
+    [
+        (0.1, 0.12, 0.25),
+        (0.15, 0.15, 0.15),
+        (0.35, 0.3, 0.22),
+        (0.25, 0.25, 0.3),
+        (0.5, 0.45, 0.35),
+    ],
     dtype=np.float32,
 )
 
@@ -258,7 +281,9 @@ def projection_matrix(width: int, height: int, fov_deg: float) -> np.ndarray:
     )
 
 
-def camera_pose(cam: Camera, ego_x: float, ego_y: float, ego_yaw: float) -> tuple[np.ndarray, float]:
+def camera_pose(
+    cam: Camera, ego_x: float, ego_y: float, ego_yaw: float
+) -> tuple[np.ndarray, float]:
     """World position and yaw of a rig camera on an ego at (x, y, yaw), SUMO coordinates."""
     c, s = math.cos(ego_yaw), math.sin(ego_yaw)
     # The rig's y is CARLA's (right); the canonical ego frame's y is left.
@@ -291,7 +316,9 @@ class Renderer:
         layout = ("3f 3f 3f 1f", "in_pos", "in_normal", "in_color", "in_paint")
         self.static_vao = ctx.vertex_array(self.static_prog, [(self.static_vbo, *layout)])
         sky = np.array([[-1, -1], [3, -1], [-1, 3]], dtype="f4")
-        self.sky_vao = ctx.vertex_array(self.sky_prog, [(ctx.buffer(sky.tobytes()), "2f", "in_ndc")])
+        self.sky_vao = ctx.vertex_array(
+            self.sky_prog, [(ctx.buffer(sky.tobytes()), "2f", "in_ndc")]
+        )
         self.meshes = {}
         for name, build in MESHES.items():
             mesh = ctx.buffer(build().astype("f4").tobytes())
@@ -303,7 +330,13 @@ class Renderer:
                     (
                         inst,
                         "3f 1f 3f 3f 3f 1f 1f/i",
-                        "i_pos", "i_yaw", "i_scale", "i_color_a", "i_color_b", "i_state", "i_id",
+                        "i_pos",
+                        "i_yaw",
+                        "i_scale",
+                        "i_color_a",
+                        "i_color_b",
+                        "i_state",
+                        "i_id",
                     ),
                 ],
             )
@@ -312,7 +345,9 @@ class Renderer:
         self.color_rb = ctx.renderbuffer(size, components=4)
         self.id_rb = ctx.renderbuffer(size, components=1, dtype="u2")
         self.depth_rb = ctx.depth_renderbuffer(size)
-        self.fbo = ctx.framebuffer(color_attachments=[self.color_rb, self.id_rb], depth_attachment=self.depth_rb)
+        self.fbo = ctx.framebuffer(
+            color_attachments=[self.color_rb, self.id_rb], depth_attachment=self.depth_rb
+        )
         self.proj = projection_matrix(width, height, CAMERA_RIG[0].fov_deg)
         self.tile_boxes = np.array([t[2] for t in scene.tiles])  # [n, 2, 3]
 
@@ -350,11 +385,37 @@ class Renderer:
                 cb = ca
             z = 0.0
             groups[mesh].append(
-                [a.x, a.y, z, a.yaw, a.length, a.width, a.height, *ca, *cb, float(a.braking), float(a.uid)]
+                [
+                    a.x,
+                    a.y,
+                    z,
+                    a.yaw,
+                    a.length,
+                    a.width,
+                    a.height,
+                    *ca,
+                    *cb,
+                    float(a.braking),
+                    float(a.uid),
+                ]
             )
         for head, state in heads:
             groups["signal"].append(
-                [head.x, head.y, SIGNAL_HEAD_Z, head.yaw + math.pi, *SIGNAL_SIZE, 0, 0, 0, 0, 0, 0, float(int(state)), 0.0]
+                [
+                    head.x,
+                    head.y,
+                    SIGNAL_HEAD_Z,
+                    head.yaw + math.pi,
+                    *SIGNAL_SIZE,
+                    0,
+                    0,
+                    0,
+                    0,
+                    0,
+                    0,
+                    float(int(state)),
+                    0.0,
+                ]
             )
         return {k: np.asarray(v, dtype="f4") for k, v in groups.items() if v}
 
@@ -362,7 +423,9 @@ class Renderer:
         boxes = self.tile_boxes
         corners = np.stack(
             [
-                np.stack([boxes[:, i >> 2 & 1, 0], boxes[:, i >> 1 & 1, 1], boxes[:, i & 1, 2]], axis=-1)
+                np.stack(
+                    [boxes[:, i >> 2 & 1, 0], boxes[:, i >> 1 & 1, 1], boxes[:, i & 1, 2]], axis=-1
+                )
                 for i in range(8)
             ],
             axis=1,
@@ -412,7 +475,9 @@ class Renderer:
                 self._set(prog, "ego_dir", ego_dir)
             # Nearest first: road users, then town tiles, the ground, and the sky behind all.
             for name, data in groups.items():
-                self.meshes[name][0].render(self.mgl.TRIANGLES, instances=min(len(data), MAX_INSTANCES))
+                self.meshes[name][0].render(
+                    self.mgl.TRIANGLES, instances=min(len(data), MAX_INSTANCES)
+                )
             for t in self._visible_tiles(view_proj, eye, max_dist):
                 first, count, _ = self.scene.tiles[t]
                 self.static_vao.render(self.mgl.TRIANGLES, vertices=count, first=first)
@@ -426,7 +491,9 @@ class Renderer:
         if masks:
             raw = self.fbo.read(components=1, attachment=1, dtype="u2")
             ids = np.frombuffer(raw, dtype=np.uint16).reshape(h * len(CAMERA_RIG), w)[::-1]
-        return RenderOutput(np.ascontiguousarray(rgb), None if ids is None else np.ascontiguousarray(ids))
+        return RenderOutput(
+            np.ascontiguousarray(rgb), None if ids is None else np.ascontiguousarray(ids)
+        )
 
     def release(self) -> None:
         self.ctx.release()

@@ -145,10 +145,11 @@ def downsample(plan: DensePlan, every_m: float = DOWNSAMPLE_M) -> list[int]:
             dist = 0.0
             continue
         dist += float(np.linalg.norm(plan.points[i] - plan.points[i - 1]))
-        if plan.options[i] != plan.options[i - 1] or plan.options[i] != plan.options[i + 1]:
-            keep.append(i)
-            dist = 0.0
-        elif dist > every_m:
+        if (
+            plan.options[i] != plan.options[i - 1]
+            or plan.options[i] != plan.options[i + 1]
+            or dist > every_m
+        ):
             keep.append(i)
             dist = 0.0
     return keep
@@ -161,7 +162,9 @@ class RoutePlanner:
     (looking no farther than ``max_distance`` along the route), keeping at least two.
     """
 
-    def __init__(self, nodes: list[int], points: np.ndarray, min_distance: float, max_distance: float):
+    def __init__(
+        self, nodes: list[int], points: np.ndarray, min_distance: float, max_distance: float
+    ):
         self.route: deque[int] = deque(nodes)
         self.points = points
         self.min_distance = min_distance

@@ -126,7 +126,9 @@ def _offset_polyline(shape: np.ndarray, offset: float) -> np.ndarray:
     return pts + vn * offset
 
 
-def _strip(shape, width: float, z: float, color, material: float = MAT_PLAIN, offset: float = 0.0) -> np.ndarray:
+def _strip(
+    shape, width: float, z: float, color, material: float = MAT_PLAIN, offset: float = 0.0
+) -> np.ndarray:
     """A flat band of ``width`` along a polyline."""
     left = _offset_polyline(shape, offset + width / 2.0)
     right = _offset_polyline(shape, offset - width / 2.0)
@@ -240,7 +242,12 @@ def _tree(x: float, y: float, rng: random.Random) -> list[np.ndarray]:
     trunk_h = h * 0.4
     return [
         box((x, y, trunk_h / 2), (0.35, 0.35, trunk_h), TRUNK, yaw=yaw),
-        box((x, y, trunk_h + (h - trunk_h) * 0.45), (2 * r, 2 * r, (h - trunk_h) * 0.9), color, yaw=yaw),
+        box(
+            (x, y, trunk_h + (h - trunk_h) * 0.45),
+            (2 * r, 2 * r, (h - trunk_h) * 0.9),
+            color,
+            yaw=yaw,
+        ),
         box((x, y, h - 0.3), (1.3 * r, 1.3 * r, 0.9), color, yaw=yaw + 0.4),
     ]
 
@@ -256,7 +263,12 @@ def build_scene(net: sumolib.net.Net, seed: int, lights: list) -> StaticScene:
     m = GROUND_MARGIN_M
     parts.append(
         quad(
-            [(xmin - m, ymin - m, -0.02), (xmax + m, ymin - m, -0.02), (xmax + m, ymax + m, -0.02), (xmin - m, ymax + m, -0.02)],
+            [
+                (xmin - m, ymin - m, -0.02),
+                (xmax + m, ymin - m, -0.02),
+                (xmax + m, ymax + m, -0.02),
+                (xmin - m, ymax + m, -0.02),
+            ],
             (0, 0, 1),
             GRASS,
         )
@@ -285,7 +297,9 @@ def build_scene(net: sumolib.net.Net, seed: int, lights: list) -> StaticScene:
             occ.mark_band(shape, width / 2.0 + 0.5)
             if _is_sidewalk(lane):
                 parts.append(_strip(shape, width, SIDEWALK_Z, SIDEWALK))
-                parts.append(_curb(_offset_polyline(shape, width / 2.0), SIDEWALK_Z, outward_left=False))
+                parts.append(
+                    _curb(_offset_polyline(shape, width / 2.0), SIDEWALK_Z, outward_left=False)
+                )
             else:
                 parts.append(_strip(shape, width, ROAD_Z, ASPHALT, MAT_ROAD))
         if func == "":
@@ -334,7 +348,9 @@ def _markings(edge) -> list[np.ndarray]:
     out.append(_strip(line, MARKING_W, MARKING_Z, YELLOW if two_way else WHITE))
     right = road[0]
     shape = np.asarray(right.getShape())[:, :2]
-    out.append(_strip(_offset_polyline(shape, -right.getWidth() / 2.0 + 0.25), MARKING_W, MARKING_Z, WHITE))
+    out.append(
+        _strip(_offset_polyline(shape, -right.getWidth() / 2.0 + 0.25), MARKING_W, MARKING_Z, WHITE)
+    )
     return out
 
 
@@ -368,7 +384,9 @@ def _buildings(net, occ: _Occupancy, rng: random.Random, counts: dict) -> list[n
         while t < s[-1] - 6.0:
             lot = rng.uniform(9.0, 22.0)
             depth = rng.uniform(9.0, 20.0)
-            height = rng.choice((rng.uniform(5.0, 10.0), rng.uniform(8.0, 18.0), rng.uniform(14.0, 32.0)))
+            height = rng.choice(
+                (rng.uniform(5.0, 10.0), rng.uniform(8.0, 18.0), rng.uniform(14.0, 32.0))
+            )
             setback = rng.uniform(1.0, 4.0)
             tc = min(t + lot / 2.0, s[-1])
             k = min(int(np.searchsorted(s, tc, side="right") - 1), len(outer) - 2)
@@ -382,7 +400,9 @@ def _buildings(net, occ: _Occupancy, rng: random.Random, counts: dict) -> list[n
                 occ.mark_polygon(_rect(center, along, lot + 1.0, depth + 1.0))
                 color = BUILDING_COLORS[rng.randrange(len(BUILDING_COLORS))]
                 yaw = math.atan2(along[1], along[0])
-                out.append(box((center[0], center[1], height / 2.0), (lot, depth, height), color, yaw=yaw))
+                out.append(
+                    box((center[0], center[1], height / 2.0), (lot, depth, height), color, yaw=yaw)
+                )
                 out.append(
                     box(
                         (center[0], center[1], height + 0.3),
@@ -411,7 +431,9 @@ def _trees(net, occ: _Occupancy, rng: random.Random, counts: dict, bounds) -> li
         t = rng.uniform(8.0, 14.0)
         while t < s[-1] - 8.0:
             x, y = np.interp(t, s, line[:, 0]), np.interp(t, s, line[:, 1])
-            spot = np.array([[x - 0.6, y - 0.6], [x + 0.6, y - 0.6], [x + 0.6, y + 0.6], [x - 0.6, y + 0.6]])
+            spot = np.array(
+                [[x - 0.6, y - 0.6], [x + 0.6, y - 0.6], [x + 0.6, y + 0.6], [x - 0.6, y + 0.6]]
+            )
             if rng.random() < 0.55 and occ.free(spot):
                 occ.mark_polygon(spot)
                 out.extend(_tree(float(x), float(y), rng))

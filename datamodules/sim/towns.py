@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import hashlib
-from importlib import metadata
 import os
 import shutil
 import subprocess
 import tempfile
 from dataclasses import dataclass
+from importlib import metadata
 from pathlib import Path
 
 import sumo

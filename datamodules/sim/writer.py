@@ -97,7 +97,8 @@ def frame_flags(frame: Frame, ahead: np.ndarray) -> FrameFlags:
     return FrameFlags(
         lead_vehicle=frame.leader_gap is not None,
         red_light_wait=red and frame.speed < 0.5,
-        vru_yield=slow and (bool(vrus) or (frame.leader_kind == "cyclist" and lead_uid is not None)),
+        vru_yield=slow
+        and (bool(vrus) or (frame.leader_kind == "cyclist" and lead_uid is not None)),
         vehicle_hazards=vehicle_hazards,
         bike_hazards=bikes,
         pedestrian_hazards=peds,
@@ -174,13 +175,20 @@ class RouteWriter:
         yaw_rate = frame.yaw_rate
         steer = -math.atan(WHEELBASE_M * yaw_rate / max(frame.speed, 0.5)) / MAX_STEER_RAD
         brake = frame.accel < -0.5 or (frame.speed < 0.1 and frame.accel <= 0.0)
-        hazard = bool(flags.vehicle_hazards or flags.bike_hazards or flags.pedestrian_hazards or flags.red_lights)
+        hazard = bool(
+            flags.vehicle_hazards
+            or flags.bike_hazards
+            or flags.pedestrian_hazards
+            or flags.red_lights
+        )
         affected = -1
         if frame.next_light is not None and frame.next_light[1] <= 50.0:
             affected = frame.next_light[0]
         future = [
             [_r(p), _r(q), int(o)]
-            for (p, q), o in zip((_gps(x, y) for x, y in step.future), step.future_options, strict=True)
+            for (p, q), o in zip(
+                (_gps(x, y) for x, y in step.future), step.future_options, strict=True
+            )
         ]
         measurements = {
             "x": _r(wx),
