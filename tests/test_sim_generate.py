@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from pathlib import Path
@@ -89,7 +90,7 @@ def test_ego_displacement_matches_speed(tiny_dataset):
     for route in _routes(root):
         meta = json.loads((route / "meta.json").read_text())
         ms = [_load(route, "measurements", i) for i in range(meta["num_frames"])]
-        for a, b in zip(ms, ms[1:], strict=False):
+        for a, b in itertools.pairwise(ms):
             step = math.hypot(b["x"] - a["x"], b["y"] - a["y"])
             # SUMO's Euler update moves by the new speed; the mean of both bounds it tightly.
             assert step == pytest.approx(b["speed"] * 0.1, abs=0.02 + 0.05 * b["speed"] * 0.1)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import io
 import random
+import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,6 +48,8 @@ BICYCLE = VehicleKind(
 )
 EGO = VehicleKind("ego", "passenger", 4.6, 1.85, 1.45, 0.0)
 PEDESTRIAN_SIZE = (0.35, 0.55, 1.75)
+# Demand this many seconds old at the simulation start is placed in the town at t = 0.
+PRELOAD_S = 120.0
 
 KIND_BY_TYPE: dict[str, VehicleKind] = {k.type_id: k for k in (*VEHICLE_KINDS, BICYCLE, EGO)}
 
@@ -112,11 +115,27 @@ def _random_trips(args: list[str]) -> None:
         random.setstate(state)
 
 
+def _preload(path: Path) -> None:
+    """Shift departures ``PRELOAD_S`` earlier; those before the start depart at 0 from random
+    positions, so the town is populated at once instead of after minutes of warm-up."""
+
+    def shift(m: re.Match) -> str:
+        return f'{m.group(1)}depart="{max(0.0, float(m.group(2)) - PRELOAD_S):.2f}"'
+
+    text = re.sub(
+        r'(<(?:trip|person|vehicle)\b[^>]*?\s)depart="([0-9.]+)"', shift, path.read_text()
+    )
+    path.write_text(text)
+
+
 def write_demand(net: Path, out_dir: Path, seed: int, end_s: float, dens: Densities) -> list[Path]:
     """Write the vehicle, bicycle and pedestrian trip files for one route."""
     vtypes = out_dir / "vtypes.add.xml"
     vtypes.write_text(vtypes_xml())
-    common = ["-n", str(net), "-a", str(vtypes), "-b", "0", "-e", f"{end_s:.1f}", "--random-depart"]
+    span = f"{end_s + PRELOAD_S:.1f}"
+    # SUMO routes the trips at insertion and drops the unroutable ones (--ignore-route-errors),
+    # so the duarouter validation pass is skipped.
+    common = ["-n", str(net), "-a", str(vtypes), "-b", "0", "-e", span, "--random-depart", "--no-validate"]
     files = []
     jobs = (
         (
@@ -181,5 +200,6 @@ def write_demand(net: Path, out_dir: Path, seed: int, end_s: float, dens: Densit
                 str(path),
             ]
         )
+        _preload(path)
         files.append(path)
     return [vtypes, *files]

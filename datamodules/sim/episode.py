@@ -8,6 +8,7 @@ cyclists. Positions here are SUMO network coordinates (x east, y north) of actor
 
 from __future__ import annotations
 
+import itertools
 import math
 import random
 import zlib
@@ -19,7 +20,7 @@ import numpy as np
 import sumolib
 
 from datamodules.lmdrive.conventions import FRAME_RATE_HZ, LightState, RoadOption, wrap_angle
-from datamodules.sim.demand import KIND_BY_TYPE, PEDESTRIAN_SIZE, Densities, write_demand
+from datamodules.sim.demand import BICYCLE, KIND_BY_TYPE, PEDESTRIAN_SIZE, Densities, write_demand
 from datamodules.sim.errors import RouteDiscarded, SimError
 from datamodules.sim.route_plan import (
     DIRECTION_OPTION,
@@ -132,7 +133,7 @@ class EpisodeSpec:
 
 
 def _vehicle_kind(type_id: str) -> str:
-    return "cyclist" if KIND_BY_TYPE.get(type_id) and type_id == "bicycle" else "vehicle"
+    return "cyclist" if type_id == BICYCLE.type_id else "vehicle"
 
 
 def _heading(angle_deg: float) -> tuple[float, float]:
@@ -391,7 +392,7 @@ class EpisodeRunner:
             lane_trace.append((frame.lane_id, frame.lane_pos))
         if len(frames) < self.spec.min_frames:
             raise RouteDiscarded("route too short")
-        for prev, cur in zip(frames, frames[1:], strict=False):
+        for prev, cur in itertools.pairwise(frames):
             cur.yaw_rate = float(wrap_angle(cur.ego.yaw - prev.ego.yaw)) / STEP_S
         if len(frames) > 1:
             frames[0].yaw_rate = frames[1].yaw_rate
@@ -430,7 +431,7 @@ class EpisodeRunner:
             leader_kind = _vehicle_kind(libsumo.vehicle.getTypeID(leader[0]))
         lane_id = libsumo.vehicle.getLaneID(EGO_ID)
         next_light = None
-        for tls_id, link_index, dist, state in libsumo.vehicle.getNextTLS(EGO_ID)[:1]:
+        for tls_id, _link, dist, state in libsumo.vehicle.getNextTLS(EGO_ID)[:1]:
             edge_id = libsumo.vehicle.getRoadID(EGO_ID)
             head = self.town.head_for(tls_id, edge_id)
             if head is not None:

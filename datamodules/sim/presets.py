@@ -61,7 +61,7 @@ PRESETS: dict[str, DatasetPreset] = {
         route_length_m=(80.0, 200.0),
         max_frames=64,
         min_frames=40,
-        warmup_s=60.0,
+        warmup_s=20.0,
     ),
     "quick": DatasetPreset(
         name="quick",
@@ -72,7 +72,7 @@ PRESETS: dict[str, DatasetPreset] = {
         route_length_m=(150.0, 400.0),
         max_frames=220,
         min_frames=80,
-        warmup_s=60.0,
+        warmup_s=20.0,
     ),
     "mini": DatasetPreset(
         name="mini",
@@ -83,7 +83,7 @@ PRESETS: dict[str, DatasetPreset] = {
         route_length_m=(200.0, 500.0),
         max_frames=300,
         min_frames=80,
-        warmup_s=60.0,
+        warmup_s=20.0,
     ),
 }
 

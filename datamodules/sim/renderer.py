@@ -24,6 +24,7 @@ from datamodules.sim.weather import Weather
 NEAR_M = 0.25
 FAR_M = 450.0
 DRAW_DISTANCE_M = 300.0
+DETAIL_DISTANCE_M = 110.0
 SIGNAL_HEAD_Z = 2.9
 SIGNAL_SIZE = (0.35, 0.35, 1.0)
 INSTANCE_FLOATS = 17
@@ -350,6 +351,18 @@ class Renderer:
         )
         self.proj = projection_matrix(width, height, CAMERA_RIG[0].fov_deg)
         self.tile_boxes = np.array([t[2] for t in scene.tiles])  # [n, 2, 3]
+        self.tile_detail = np.array([t[3] for t in scene.tiles], dtype=bool)
+        self.tile_ranges = np.array([(t[0], t[1]) for t in scene.tiles], dtype=np.int64).reshape(-1, 2)
+        # One indirect buffer per view: rewriting a buffer a queued draw still reads would stall.
+        self.indirect = [ctx.buffer(reserve=(len(scene.tiles) + 1) * 16, dynamic=True) for _ in CAMERA_RIG]
+        b = self.tile_boxes
+        corners = [
+            np.stack([b[:, i >> 2 & 1, 0], b[:, i >> 1 & 1, 1], b[:, i & 1, 2]], -1)
+            for i in range(8)
+        ]
+        corners = np.stack(corners, axis=1)
+        self.tile_corners = np.concatenate([corners, np.ones((*corners.shape[:2], 1))], axis=-1)
+        self._weather_id: int | None = None
 
     @staticmethod
     def _set(prog, name: str, value) -> None:
@@ -419,19 +432,11 @@ class Renderer:
             )
         return {k: np.asarray(v, dtype="f4") for k, v in groups.items() if v}
 
-    def _visible_tiles(self, view_proj: np.ndarray, eye: np.ndarray, max_dist: float) -> list[int]:
+    def _visible_tiles(self, view_proj: np.ndarray, eye: np.ndarray, max_dist: float) -> np.ndarray:
+        """Tiles inside the view frustum and within draw distance (shorter for details),
+        nearest first so the depth test rejects hidden fragments before shading them."""
         boxes = self.tile_boxes
-        corners = np.stack(
-            [
-                np.stack(
-                    [boxes[:, i >> 2 & 1, 0], boxes[:, i >> 1 & 1, 1], boxes[:, i & 1, 2]], axis=-1
-                )
-                for i in range(8)
-            ],
-            axis=1,
-        )  # [n, 8, 3]
-        hom = np.concatenate([corners, np.ones(corners.shape[:2] + (1,))], axis=-1)
-        clip = hom @ view_proj.T  # [n, 8, 4]
+        clip = self.tile_corners @ view_proj.T  # [n, 8, 4]
         w = clip[..., 3]
         outside = np.zeros(len(boxes), dtype=bool)
         for axis in range(3):
@@ -439,9 +444,9 @@ class Renderer:
             outside |= np.all(clip[..., axis] < -w, axis=1)
         nearest = np.clip(eye, boxes[:, 0], boxes[:, 1])
         dist = np.linalg.norm(nearest - eye, axis=1)
-        keep = np.nonzero(~(outside | (dist > max_dist)))[0]
-        # Near to far, so the depth test rejects hidden fragments before shading them.
-        return keep[np.argsort(dist[keep], kind="stable")].tolist()
+        limit = np.where(self.tile_detail, min(max_dist, DETAIL_DISTANCE_M), max_dist)
+        keep = np.nonzero(~(outside | (dist > limit)))[0]
+        return keep[np.argsort(dist[keep], kind="stable")]
 
     def render(self, ego, actors, heads, weather: Weather, masks: bool = True) -> RenderOutput:
         """Draw the rig's four views of one frame.
@@ -454,11 +459,13 @@ class Renderer:
         ctx.enable(self.mgl.DEPTH_TEST)
         ctx.disable(self.mgl.CULL_FACE)
         self.fbo.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
-        for prog in (self.static_prog, self.actor_prog, self.sky_prog):
-            self._set_weather(weather, prog)
+        if weather.weather_id != self._weather_id:
+            for prog in (self.static_prog, self.actor_prog, self.sky_prog):
+                self._set_weather(weather, prog)
+            self._weather_id = weather.weather_id
         groups = self._instances(actors, heads)
         for name, data in groups.items():
-            vao, buf = self.meshes[name]
+            _, buf = self.meshes[name]
             buf.write(data[:MAX_INSTANCES].tobytes())
         # Beyond this the fog leaves less than 10 % of a surface's own colour.
         max_dist = min(DRAW_DISTANCE_M, math.sqrt(2.3 / max(weather.fog_density, 1e-9)))
@@ -478,11 +485,15 @@ class Renderer:
                 self.meshes[name][0].render(
                     self.mgl.TRIANGLES, instances=min(len(data), MAX_INSTANCES)
                 )
-            for t in self._visible_tiles(view_proj, eye, max_dist):
-                first, count, _ = self.scene.tiles[t]
-                self.static_vao.render(self.mgl.TRIANGLES, vertices=count, first=first)
-            first, count = self.scene.backdrop
-            self.static_vao.render(self.mgl.TRIANGLES, vertices=count, first=first)
+            # One indirect multi-draw: the visible tiles near to far, then the ground.
+            visible = self._visible_tiles(view_proj, eye, max_dist)
+            commands = np.zeros((len(visible) + 1, 4), dtype=np.uint32)
+            commands[:-1, 0] = self.tile_ranges[visible, 1]
+            commands[:-1, 2] = self.tile_ranges[visible, 0]
+            commands[-1, 0], commands[-1, 2] = self.scene.backdrop[1], self.scene.backdrop[0]
+            commands[:, 1] = 1
+            self.indirect[i].write(commands.tobytes())
+            self.static_vao.render_indirect(self.indirect[i], self.mgl.TRIANGLES, count=len(commands))
             self.sky_prog["inv_view_proj"].write(np.linalg.inv(view_proj).T.astype("f4").tobytes())
             self.sky_vao.render(self.mgl.TRIANGLES)
         rgb = np.frombuffer(self.fbo.read(components=3, attachment=0), dtype=np.uint8)

@@ -56,7 +56,7 @@ class StaticScene:
     """Triangles of the town sorted by tile, with each tile's vertex range and bounds."""
 
     vertices: np.ndarray  # [n, VERTEX_FLOATS] float32
-    tiles: list[tuple[int, int, np.ndarray]]  # (first vertex, count, aabb [2, 3])
+    tiles: list[tuple[int, int, np.ndarray, bool]]  # (first vertex, count, aabb [2, 3], detail)
     backdrop: tuple[int, int]  # vertex range of the ground, drawn after the near tiles
     bounds: tuple[float, float, float, float]
     counts: dict[str, int]
@@ -258,6 +258,8 @@ def build_scene(net: sumolib.net.Net, seed: int, lights: list) -> StaticScene:
     xmin, ymin, xmax, ymax = net.getBoundary()
     bounds = (xmin, ymin, xmax, ymax)
     parts: list[np.ndarray] = []
+    # Small things (markings, poles, trees) are drawn only near the camera.
+    details: list[np.ndarray] = []
     counts = {"buildings": 0, "trees": 0}
     occ = _Occupancy(bounds)
     m = GROUND_MARGIN_M
@@ -290,7 +292,7 @@ def build_scene(net: sumolib.net.Net, seed: int, lights: list) -> StaticScene:
                     occ.mark_polygon(shape)
                 continue
             if func == "crossing":
-                parts.extend(_zebra(shape, width))
+                details.extend(_zebra(shape, width))
                 continue
             if func == "internal" or len(shape) < 2:
                 continue
@@ -303,15 +305,21 @@ def build_scene(net: sumolib.net.Net, seed: int, lights: list) -> StaticScene:
             else:
                 parts.append(_strip(shape, width, ROAD_Z, ASPHALT, MAT_ROAD))
         if func == "":
-            parts.extend(_markings(edge))
+            details.extend(_markings(edge))
     for head in lights:
         x, y = head.x, head.y
-        parts.append(box((x, y, 1.9), (0.18, 0.18, 3.8), POLE))
-        parts.append(_stop_line(net, head))
+        details.append(box((x, y, 1.9), (0.18, 0.18, 3.8), POLE))
+        details.append(_stop_line(net, head))
     parts.extend(_buildings(net, occ, rng, counts))
-    parts.extend(_trees(net, occ, rng, counts, bounds))
-    vertices = np.vstack([p for p in parts if len(p)]).astype(np.float32)
-    return _tile(vertices, bounds, counts)
+    details.extend(_trees(net, occ, rng, counts, bounds))
+    return _tile(_stack(parts), _stack(details), bounds, counts)
+
+
+def _stack(parts: list[np.ndarray]) -> np.ndarray:
+    parts = [p for p in parts if len(p)]
+    if not parts:
+        return np.empty((0, VERTEX_FLOATS), np.float32)
+    return np.vstack(parts).astype(np.float32)
 
 
 def _zebra(shape: np.ndarray, width: float) -> list[np.ndarray]:
@@ -403,14 +411,6 @@ def _buildings(net, occ: _Occupancy, rng: random.Random, counts: dict) -> list[n
                 out.append(
                     box((center[0], center[1], height / 2.0), (lot, depth, height), color, yaw=yaw)
                 )
-                out.append(
-                    box(
-                        (center[0], center[1], height + 0.3),
-                        (lot * 0.96, depth * 0.96, 0.6),
-                        tuple(c * 0.8 for c in color),
-                        yaw=yaw,
-                    )
-                )
                 counts["buildings"] += 1
             t += lot + rng.uniform(0.5, 3.0)
     return out
@@ -450,25 +450,35 @@ def _trees(net, occ: _Occupancy, rng: random.Random, counts: dict, bounds) -> li
     return out
 
 
-def _tile(vertices: np.ndarray, bounds, counts) -> StaticScene:
-    """Sort triangles into square tiles by their centroid; the ground quad gets its own tile."""
+def _tile_group(vertices: np.ndarray, base: int, detail: bool) -> tuple[np.ndarray, list, int]:
+    """Sort one group's triangles into square tiles by centroid; oversized triangles (the
+    ground) come first and are returned as a count, not a tile."""
     tris = vertices.reshape(-1, 3, VERTEX_FLOATS)
+    if len(tris) == 0:
+        return tris, [], 0
     cent = tris[:, :, :2].mean(axis=1)
-    extent = np.ptp(tris[:, :, :2], axis=1).max(axis=1)
-    big = extent > 2 * TILE_M
+    big = np.ptp(tris[:, :, :2], axis=1).max(axis=1) > 2 * TILE_M
     key = np.floor(cent / TILE_M).astype(np.int64)
     tile_id = key[:, 0] * 100003 + key[:, 1]
     tile_id[big] = np.iinfo(np.int64).min
     order = np.argsort(tile_id, kind="stable")
-    tris = tris[order]
-    tile_id = tile_id[order]
-    tiles = []
+    tris, tile_id = tris[order], tile_id[order]
     n_big = int(big.sum())
-    uniq, starts = np.unique(tile_id[n_big:], return_index=True)
+    _, starts = np.unique(tile_id[n_big:], return_index=True)
     starts = starts + n_big
     ends = np.append(starts[1:], len(tile_id))
+    tiles = []
     for s, e in zip(starts, ends, strict=True):
         chunk = tris[s:e, :, :3].reshape(-1, 3)
         aabb = np.stack([chunk.min(axis=0), chunk.max(axis=0)])
-        tiles.append((int(s * 3), int((e - s) * 3), aabb))
-    return StaticScene(tris.reshape(-1, VERTEX_FLOATS), tiles, (0, n_big * 3), bounds, counts)
+        tiles.append((base + int(s * 3), int((e - s) * 3), aabb, detail))
+    return tris, tiles, n_big
+
+
+def _tile(structure: np.ndarray, detail: np.ndarray, bounds, counts) -> StaticScene:
+    tris_s, tiles_s, n_big = _tile_group(structure, 0, False)
+    tris_d, tiles_d, _ = _tile_group(detail, len(tris_s) * 3, True)
+    vertices = np.concatenate(
+        [tris_s.reshape(-1, VERTEX_FLOATS), tris_d.reshape(-1, VERTEX_FLOATS)]
+    )
+    return StaticScene(vertices, tiles_s + tiles_d, (0, n_big * 3), bounds, counts)

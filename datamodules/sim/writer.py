@@ -33,7 +33,7 @@ from datamodules.sim.route_plan import ExpertPlanners
 from datamodules.sim.weather import Weather
 
 JPEG_QUALITY = 90
-HAZARD_AHEAD_M = 20.0
+HAZARD_AHEAD_M = 15.0
 HAZARD_CORRIDOR_M = 2.5
 LEAD_HAZARD_M = 10.0
 RED_LIGHT_HAZARD_M = 30.0
@@ -97,7 +97,9 @@ def frame_flags(frame: Frame, ahead: np.ndarray) -> FrameFlags:
     return FrameFlags(
         lead_vehicle=frame.leader_gap is not None,
         red_light_wait=red and frame.speed < 0.5,
+        # Waiting at a red light is not yielding, whoever crosses in front meanwhile.
         vru_yield=slow
+        and not (red and frame.speed < 0.5)
         and (bool(vrus) or (frame.leader_kind == "cyclist" and lead_uid is not None)),
         vehicle_hazards=vehicle_hazards,
         bike_hazards=bikes,
