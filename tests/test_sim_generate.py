@@ -92,8 +92,10 @@ def test_ego_displacement_matches_speed(tiny_dataset):
         ms = [_load(route, "measurements", i) for i in range(meta["num_frames"])]
         for a, b in itertools.pairwise(ms):
             step = math.hypot(b["x"] - a["x"], b["y"] - a["y"])
-            # SUMO's Euler update moves by the new speed; the mean of both bounds it tightly.
-            assert step == pytest.approx(b["speed"] * 0.1, abs=0.02 + 0.05 * b["speed"] * 0.1)
+            # Within one 0.1 s step the speed moves monotonically between its two samples,
+            # so the distance covered lies between what either speed gives.
+            lo, hi = sorted((a["speed"] * 0.1, b["speed"] * 0.1))
+            assert lo - 0.01 - 0.03 * hi <= step <= hi + 0.01 + 0.03 * hi
             assert 0.0 <= b["speed"] < 25.0
 
 
