@@ -33,18 +33,26 @@ def report(label: str, s: dict, workers: int) -> None:
     print(f"\n{label}: {s['routes_kept']} routes, {frames} frames in {s['seconds']:.1f} s wall")
     print(f"  frames/s total            {s['frames_per_second']:8.1f}")
     print(f"  frames/s per worker       {s['frames_per_second'] / workers:8.1f}")
-    for key, name in (("sumo_s", "SUMO stepping"), ("render_s", "rendering"), ("write_s", "encode+write")):
+    for key, name in (
+        ("sumo_s", "SUMO stepping"),
+        ("render_s", "rendering"),
+        ("write_s", "encode+write"),
+    ):
         ms = 1000 * t.get(key, 0) / max(frames, 1)
         print(f"  {name:<24}  {ms:6.2f} ms/frame  ({100 * t.get(key, 0) / max(busy, 1e-9):4.1f} %)")
     sumo_only = frames / max(t.get("sumo_s", 1e-9), 1e-9)
-    print(f"  SUMO-only baseline        {sumo_only:8.1f} frames/s  (pipeline / baseline = "
-          f"{(frames / max(busy, 1e-9)) / sumo_only:.2f})")
+    print(
+        f"  SUMO-only baseline        {sumo_only:8.1f} frames/s  (pipeline / baseline = "
+        f"{(frames / max(busy, 1e-9)) / sumo_only:.2f})"
+    )
     print(f"  shares: {json.dumps(s['shares'])}")
     print(f"  actors per frame (50 m): {json.dumps(s['actors_per_frame'])}")
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--routes", type=int, default=6)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=1234)
@@ -59,7 +67,9 @@ def main() -> None:
         if args.workers > 1:
             many = run(args.routes * args.workers, args.workers, base / "many", args.seed + 1)
             report(f"{args.workers} workers", many, args.workers)
-            print(f"\n  scaling: {many['frames_per_second'] / one['frames_per_second']:.2f}x with {args.workers} workers")
+            print(
+                f"\n  scaling: {many['frames_per_second'] / one['frames_per_second']:.2f}x with {args.workers} workers"
+            )
     finally:
         if args.keep is None:
             shutil.rmtree(base, ignore_errors=True)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import os
 import random
 import re
 import sys
@@ -16,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import sumo
+import sumolib
 
 from datamodules.sim.errors import SimError
 
@@ -99,6 +101,8 @@ def _random_trips(args: list[str]) -> None:
     state = random.getstate()
     out = io.StringIO()
     try:
+        # randomTrips only reads the network: parse each town once per process.
+        randomTrips.sumolib.net.readNet = _cached_read_net
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
             randomTrips.main(randomTrips.get_options(args))
     except SystemExit as exc:
@@ -112,7 +116,21 @@ def _random_trips(args: list[str]) -> None:
             f"randomTrips failed: {exc}", "check the town network and the SUMO installation"
         ) from exc
     finally:
+        randomTrips.sumolib.net.readNet = _READ_NET
         random.setstate(state)
+
+
+_NETS: dict[tuple, object] = {}
+_READ_NET = sumolib.net.readNet
+
+
+def _cached_read_net(path, **kwargs):
+    stat = os.stat(path)
+    key = (str(path), stat.st_mtime_ns, stat.st_size, tuple(sorted(kwargs.items())))
+    if key not in _NETS:
+        _NETS.clear()
+        _NETS[key] = _READ_NET(path, **kwargs)
+    return _NETS[key]
 
 
 def _preload(path: Path) -> None:
@@ -135,7 +153,18 @@ def write_demand(net: Path, out_dir: Path, seed: int, end_s: float, dens: Densit
     span = f"{end_s + PRELOAD_S:.1f}"
     # SUMO routes the trips at insertion and drops the unroutable ones (--ignore-route-errors),
     # so the duarouter validation pass is skipped.
-    common = ["-n", str(net), "-a", str(vtypes), "-b", "0", "-e", span, "--random-depart", "--no-validate"]
+    common = [
+        "-n",
+        str(net),
+        "-a",
+        str(vtypes),
+        "-b",
+        "0",
+        "-e",
+        span,
+        "--random-depart",
+        "--no-validate",
+    ]
     files = []
     jobs = (
         (

@@ -92,8 +92,8 @@ _WORKER: dict = {}
 
 
 def _init_worker() -> None:
-    # One llvmpipe rasteriser thread per worker process: workers already fill the cores.
-    os.environ.setdefault("LP_NUM_THREADS", "1")
+    # llvmpipe rasterises in the worker's own thread: the workers already fill the cores.
+    os.environ.setdefault("LP_NUM_THREADS", "0")
 
 
 def _town_assets(name: str, resolution: tuple[int, int]):

@@ -352,9 +352,7 @@ class Renderer:
         self.proj = projection_matrix(width, height, CAMERA_RIG[0].fov_deg)
         self.tile_boxes = np.array([t[2] for t in scene.tiles])  # [n, 2, 3]
         self.tile_detail = np.array([t[3] for t in scene.tiles], dtype=bool)
-        self.tile_ranges = np.array([(t[0], t[1]) for t in scene.tiles], dtype=np.int64).reshape(-1, 2)
-        # One indirect buffer per view: rewriting a buffer a queued draw still reads would stall.
-        self.indirect = [ctx.buffer(reserve=(len(scene.tiles) + 1) * 16, dynamic=True) for _ in CAMERA_RIG]
+        self.tile_ranges = [(t[0], t[1]) for t in scene.tiles]
         b = self.tile_boxes
         corners = [
             np.stack([b[:, i >> 2 & 1, 0], b[:, i >> 1 & 1, 1], b[:, i & 1, 2]], -1)
@@ -485,15 +483,13 @@ class Renderer:
                 self.meshes[name][0].render(
                     self.mgl.TRIANGLES, instances=min(len(data), MAX_INSTANCES)
                 )
-            # One indirect multi-draw: the visible tiles near to far, then the ground.
-            visible = self._visible_tiles(view_proj, eye, max_dist)
-            commands = np.zeros((len(visible) + 1, 4), dtype=np.uint32)
-            commands[:-1, 0] = self.tile_ranges[visible, 1]
-            commands[:-1, 2] = self.tile_ranges[visible, 0]
-            commands[-1, 0], commands[-1, 2] = self.scene.backdrop[1], self.scene.backdrop[0]
-            commands[:, 1] = 1
-            self.indirect[i].write(commands.tobytes())
-            self.static_vao.render_indirect(self.indirect[i], self.mgl.TRIANGLES, count=len(commands))
+            # Direct draws, not one indirect multi-draw: llvmpipe flushes the whole scene to
+            # read an indirect buffer, which costs more than the calls it saves.
+            for t in self._visible_tiles(view_proj, eye, max_dist):
+                first, count = self.tile_ranges[t]
+                self.static_vao.render(self.mgl.TRIANGLES, vertices=int(count), first=int(first))
+            first, count = self.scene.backdrop
+            self.static_vao.render(self.mgl.TRIANGLES, vertices=count, first=first)
             self.sky_prog["inv_view_proj"].write(np.linalg.inv(view_proj).T.astype("f4").tobytes())
             self.sky_vao.render(self.mgl.TRIANGLES)
         rgb = np.frombuffer(self.fbo.read(components=3, attachment=0), dtype=np.uint8)
