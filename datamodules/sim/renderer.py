@@ -455,7 +455,8 @@ class Renderer:
         ctx, w, h = self.ctx, self.width, self.height
         self.fbo.use()
         ctx.enable(self.mgl.DEPTH_TEST)
-        ctx.disable(self.mgl.CULL_FACE)
+        # Every surface is wound counter-clockwise seen from outside: back faces are skipped.
+        ctx.enable(self.mgl.CULL_FACE)
         self.fbo.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
         if weather.weather_id != self._weather_id:
             for prog in (self.static_prog, self.actor_prog, self.sky_prog):

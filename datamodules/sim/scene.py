@@ -140,16 +140,15 @@ def _strip(
     return np.asarray(rows, dtype=np.float32).reshape(-1, VERTEX_FLOATS)
 
 
-def _curb(line: np.ndarray, z_top: float, outward_left: bool) -> np.ndarray:
-    """Vertical curb faces along a polyline from the road up to the sidewalk top."""
+def _curb(line: np.ndarray, z_top: float) -> np.ndarray:
+    """Vertical curb faces from the road up to the sidewalk top, facing left of the line's
+    direction (where the road lies for a sidewalk's left edge), wound counter-clockwise."""
     rows = []
     for i in range(len(line) - 1):
         p, q = line[i], line[i + 1]
         d = q - p
-        n = np.array([d[1], -d[0]]) / max(float(np.linalg.norm(d)), 1e-9)
-        if outward_left:
-            n = -n
-        corners = [(p[0], p[1], 0.0), (q[0], q[1], 0.0), (q[0], q[1], z_top), (p[0], p[1], z_top)]
+        n = np.array([-d[1], d[0]]) / max(float(np.linalg.norm(d)), 1e-9)
+        corners = [(q[0], q[1], 0.0), (p[0], p[1], 0.0), (p[0], p[1], z_top), (q[0], q[1], z_top)]
         for k in (0, 1, 2, 0, 2, 3):
             rows.append([*corners[k], n[0], n[1], 0.0, *CURB, MAT_PLAIN])
     return np.asarray(rows, dtype=np.float32).reshape(-1, VERTEX_FLOATS)
@@ -299,9 +298,7 @@ def build_scene(net: sumolib.net.Net, seed: int, lights: list) -> StaticScene:
             occ.mark_band(shape, width / 2.0 + 0.5)
             if _is_sidewalk(lane):
                 parts.append(_strip(shape, width, SIDEWALK_Z, SIDEWALK))
-                parts.append(
-                    _curb(_offset_polyline(shape, width / 2.0), SIDEWALK_Z, outward_left=False)
-                )
+                parts.append(_curb(_offset_polyline(shape, width / 2.0), SIDEWALK_Z))
             else:
                 parts.append(_strip(shape, width, ROAD_Z, ASPHALT, MAT_ROAD))
         if func == "":
