@@ -72,3 +72,32 @@ def test_ego_waits_at_red_light_and_goes_on_green(empty_town):
     libsumo.trafficlight.setRedYellowGreenState(tls, "G" * n)
     go = _steps(6.0)
     assert go[-1][0] > 4.0
+
+
+def test_left_and_right_turns_end_at_plus_and_minus_y(tmp_path):
+    """A real SUMO turn through the writer's world -> GNSS/compass conversion and LMDrive's
+    loader transform: a left turn ends at +y, a right turn at -y, forward is +x."""
+    import numpy as np
+
+    from datamodules.lmdrive.conventions import RoadOption, compass_from_world_yaw, gps_to_ego
+    from datamodules.sim.episode import EpisodeRunner, EpisodeSpec, TownNetwork
+    from datamodules.sim.writer import _gps, plan_steps
+
+    net = build_town(get_town("grid"))
+    town = TownNetwork(net)
+    for edges, sign, option in (
+        (("B1B2", "B2A2"), 1.0, RoadOption.LEFT),
+        (("B1B2", "B2C2"), -1.0, RoadOption.RIGHT),
+    ):
+        spec = EpisodeSpec(
+            net, 3, Densities(0.0, 0.0, 0.0), (0.0, 1e9), 400, 40, 1.0, route_edges=edges
+        )
+        episode = EpisodeRunner(town, spec, tmp_path).run()
+        first, last = episode.frames[0], episode.frames[-1]
+        theta = compass_from_world_yaw(-first.ego.yaw)
+        end = gps_to_ego(
+            np.array(_gps(last.ego.x, last.ego.y)), np.array(_gps(first.ego.x, first.ego.y)), theta
+        )[0]
+        assert end[0] > 20.0 and sign * end[1] > 20.0
+        commands = {int(step.command) for step in plan_steps(episode)}
+        assert int(option) in commands and int(RoadOption.LANEFOLLOW) in commands

@@ -1,0 +1,1 @@
+"""FastAPI service: checkpoint inference (POST /predict) and the reports dashboard."""

@@ -1,0 +1,1 @@
+"""Models, losses and LightningModules for every configuration of the control ladder."""

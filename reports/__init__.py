@@ -1,0 +1,1 @@
+"""Analysis of per-sample evaluation records and HTML reports."""
