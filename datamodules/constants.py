@@ -1,0 +1,73 @@
+"""The paper's constants and the project's choices, named as in the paper, in one place.
+
+The sidecar generator's constants (``GENERATOR_CONSTANTS``) are hashed into every label
+file, so labels built with other values are detected, never silently used.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+
+# --- timing and the sample contract (DESIGN §3, §5) -----------------------------------------
+T = 6  # ego waypoints
+T_A = 6  # actor-future steps
+WAYPOINT_STRIDE = 5  # frames between waypoints (0.5 s at 10 Hz; project choice)
+H = 3  # history frames
+HISTORY_STRIDE = 5  # frames between history frames (project choice)
+MAX_ACTORS = 64  # A: padded actor rows
+ACTOR_FEATURES = 10  # x, y, sin yaw, cos yaw, length, width, height, vx, vy, distance
+FUTURE_FEATURES = 6  # x, y, sin yaw, cos yaw, vx, vy
+EGO_FEATURES = 3  # speed, longitudinal acceleration, yaw rate
+NUM_COMMANDS = 6
+K = 5  # selected actors
+N_SLOTS = 16  # the student interface's actor slots
+
+# --- sidecar relevance (paper §III-E and DESIGN §6) ------------------------------------------
+W_D = 1.0
+W_V = 1.5
+W_TTC = 1.25
+W_L = 0.75
+W_VRU = 1.5
+W_O = 0.5
+DIST_SCALE_M = 20.0
+RELVEL_SCALE_MPS = 10.0  # project choice
+TTC_THRESHOLD_S = 3.0
+MIN_CLOSING_SPEED_MPS = 0.1
+CORRIDOR_RADIUS_M = 3.5  # route-corridor radius, for c_lane and c_overlap
+ACTOR_RADIUS_M = 50.0
+HIGH_RELEVANCE = 3.0  # the "high relevance score present" slice (project choice)
+EGO_PATH_FRAMES = T * WAYPOINT_STRIDE  # hindsight ego path: the waypoint horizon, every frame
+MIN_VIEW_DEPTH_M = 0.1
+TAU_MATCH = math.inf  # slot matching has no distance cutoff
+
+LABELS_VERSION = 1
+
+GENERATOR_CONSTANTS = {
+    "version": LABELS_VERSION,
+    "w_d": W_D,
+    "w_v": W_V,
+    "w_ttc": W_TTC,
+    "w_l": W_L,
+    "w_vru": W_VRU,
+    "w_o": W_O,
+    "dist_scale_m": DIST_SCALE_M,
+    "relvel_scale_mps": RELVEL_SCALE_MPS,
+    "ttc_threshold_s": TTC_THRESHOLD_S,
+    "min_closing_speed_mps": MIN_CLOSING_SPEED_MPS,
+    "corridor_radius_m": CORRIDOR_RADIUS_M,
+    "actor_radius_m": ACTOR_RADIUS_M,
+    "k": K,
+    "t": T,
+    "t_a": T_A,
+    "waypoint_stride": WAYPOINT_STRIDE,
+    "ego_path_frames": EGO_PATH_FRAMES,
+    "max_actors": MAX_ACTORS,
+    "min_view_depth_m": MIN_VIEW_DEPTH_M,
+}
+
+
+def generator_hash(constants: dict = GENERATOR_CONSTANTS) -> str:
+    """A short, stable hash of the generator's constants and code version."""
+    return hashlib.sha256(json.dumps(constants, sort_keys=True).encode()).hexdigest()[:16]
