@@ -5,9 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import simplejpeg
 import torch
-from PIL import Image
-from torch.utils.data import Dataset
+from torch.utils.data import Dataset, get_worker_info
 
 from datamodules.constants import (
     ACTOR_FEATURES,
@@ -19,7 +19,7 @@ from datamodules.constants import (
 )
 from datamodules.lmdrive.conventions import VIEWS
 from datamodules.lmdrive.reader import Route
-from datamodules.samples import build_inputs, decode_image
+from datamodules.samples import build_inputs, collate, decode_image, fill_views, resize_view, to_chw
 from datamodules.sidecar.generator import RouteLabelArrays
 
 
@@ -34,27 +34,45 @@ def history_frames(t: int, history: int, stride: int = HISTORY_STRIDE) -> list[i
     return [t - stride * (history - 1 - h) for h in range(history)]
 
 
-def open_jpeg(path, size: tuple[int, int]) -> Image.Image:
-    """Decode a JPEG, letting draft mode go straight to the smallest DCT scale at or above
-    ``size``; a missing or corrupt file is a :class:`DataError` naming it."""
+def read_jpeg(path, size: tuple[int, int] | None = None) -> np.ndarray:
+    """Decode a JPEG to ``[h, w, 3]`` uint8 with libjpeg-turbo (simplejpeg), letting it scale
+    the DCT down to the smallest size at or above ``size = (w, h)``. A missing or corrupt
+    file is a :class:`DataError` naming it."""
     try:
-        im = Image.open(path)
-        im.draft("RGB", size)
-        im.load()
-        return im
+        with open(path, "rb") as f:
+            data = f.read()
+        if size is None:
+            return simplejpeg.decode_jpeg(data, colorspace="RGB")
+        return simplejpeg.decode_jpeg(data, colorspace="RGB", min_width=size[0], min_height=size[1])
     except (OSError, ValueError):
-        return decode_image(path)  # re-raises as the named DataError
+        decode_image(path)  # raises the DataError that names the problem
+        raise
+
+
+def decode_jpeg_into(path, dst: np.ndarray, size: tuple[int, int]) -> bool:
+    """Decode straight into ``dst [h, w, 3]`` if the JPEG is exactly ``size``; False if not."""
+    try:
+        with open(path, "rb") as f:
+            data = f.read()
+        h, w, _, _ = simplejpeg.decode_jpeg_header(data)
+        if (w, h) != tuple(size):
+            return False
+        simplejpeg.decode_jpeg(data, colorspace="RGB", buffer=dst)
+        return True
+    except (OSError, ValueError):
+        decode_image(path)  # raises the DataError that names the problem
+        raise
 
 
 def load_frame_views(
     route: Route, frame: int, views: tuple[str, ...], size: tuple[int, int]
-) -> list[Image.Image]:
+) -> list[np.ndarray]:
     """The requested views of one frame, from the four view folders or ``rgb_full``."""
     if route.views_mode == "views":
-        return [open_jpeg(route.image_file(v, frame), size) for v in views]
-    full = open_jpeg(route.image_file("front", frame), (size[0], size[1] * len(VIEWS)))
-    w, h = full.size[0], full.size[1] // len(VIEWS)
-    return [full.crop((0, VIEWS.index(v) * h, w, (VIEWS.index(v) + 1) * h)) for v in views]
+        return [read_jpeg(route.image_file(v, frame), size) for v in views]
+    full = read_jpeg(route.image_file("front", frame), (size[0], size[1] * len(VIEWS)))
+    h = full.shape[0] // len(VIEWS)
+    return [full[VIEWS.index(v) * h : (VIEWS.index(v) + 1) * h] for v in views]
 
 
 class SidecarDataset(Dataset):
@@ -89,14 +107,63 @@ class SidecarDataset(Dataset):
         return f"{self.routes[ref.route].info.name}/{ref.frame:04d}"
 
     def __getitem__(self, i: int) -> dict:
+        return self._sample(i, None)
+
+    def __getitems__(self, indices: list[int]) -> dict:
+        """A whole batch at once, views decoded straight into one batch tensor.
+
+        The tensor has the contract's shape ``[B, H, V, 3, h, w]`` but channels-last memory
+        (each pixel's RGB adjacent, as decoders write them, and as ``channels_last``
+        convolutions read them), allocated in shared memory inside loader workers: no
+        per-sample copies, no channel transposition, no collate copy of the images.
+        """
+        w, h = self.image_size
+        pixels = _batch_buffer((len(indices), self.history, len(self.views), h, w, 3))
+        images = pixels.permute(0, 1, 2, 5, 3, 4)
+        for j, i in enumerate(indices):
+            self._decode_into(i, pixels[j], images[j])
+        samples = [self._sample(i, images[j], sidecar=False) for j, i in enumerate(indices)]
+        for s in samples:
+            del s["inputs"]["images"]  # already in the batch tensor
+        batch = collate(samples)
+        batch["inputs"] = {"images": images, **batch["inputs"]}
+        if self.with_sidecar:
+            items = [(self.labels[self.refs[i].route], self.refs[i].frame) for i in indices]
+            batch = {**batch, "sidecar": sidecar_batch(items)}
+            batch = {
+                k: batch[k]
+                for k in ("inputs", "targets", "sidecar", "teacher", "meta")
+                if k in batch
+            }
+        return batch
+
+    def _decode_into(self, i: int, pixels: torch.Tensor, images: torch.Tensor) -> None:
+        """Decode a sample's views into its slot: straight into the buffer when the JPEG
+        already has the model's size, else decoded (DCT-scaled) and resized into it."""
+        ref = self.refs[i]
+        route = self.routes[ref.route]
+        w, h = self.image_size
+        for k, f in enumerate(history_frames(ref.frame, self.history)):
+            if route.views_mode == "views":
+                for v, view in enumerate(self.views):
+                    path = route.image_file(view, f)
+                    if not decode_jpeg_into(path, pixels[k, v].numpy(), (w, h)):
+                        images[k, v] = resize_view(to_chw(read_jpeg(path, (w, h))), (w, h))
+            else:
+                fill_views(
+                    [load_frame_views(route, f, self.views, (w, h))], images[k : k + 1], (w, h)
+                )
+
+    def _sample(self, i: int, images: torch.Tensor | None, sidecar: bool = True) -> dict:
         ref = self.refs[i]
         route, lab, t = self.routes[ref.route], self.labels[ref.route], ref.frame
-        frames = [
-            load_frame_views(route, f, self.views, self.image_size)
-            for f in history_frames(t, self.history)
-        ]
+        if images is None:
+            images = [
+                load_frame_views(route, f, self.views, self.image_size)
+                for f in history_frames(t, self.history)
+            ]
         inputs = build_inputs(
-            frames,
+            images,
             lab["ego"][t],
             int(lab["command"][t]),
             lab["target_point"][t],
@@ -111,7 +178,7 @@ class SidecarDataset(Dataset):
                 "waypoint_mask": torch.from_numpy(np.array(lab["waypoint_mask"][t], dtype=bool)),
             },
         }
-        if self.with_sidecar:
+        if self.with_sidecar and sidecar:
             sample["sidecar"] = sidecar_tensors(lab, t)
         sid = self.sample_id(i)
         if self.teacher is not None:
@@ -128,35 +195,64 @@ class SidecarDataset(Dataset):
         return sample
 
 
-def sidecar_tensors(lab: RouteLabelArrays, t: int) -> dict[str, torch.Tensor]:
-    """The S_t group of one frame, padded to ``MAX_ACTORS`` rows (nearest first)."""
-    rows = lab.actor_rows(t)
-    m = rows.stop - rows.start
-    actors = np.zeros((MAX_ACTORS, ACTOR_FEATURES), np.float32)
-    actors[:m] = lab["actors"][rows]
+def _batch_buffer(shape: tuple[int, ...]) -> torch.Tensor:
+    """An uninitialised uint8 tensor, allocated in shared memory inside loader workers (as
+    ``default_collate`` does) so that sending it to the main process copies nothing."""
+    numel = int(np.prod(shape))
+    if get_worker_info() is None:
+        return torch.empty(shape, dtype=torch.uint8)
+    storage = torch.empty(0, dtype=torch.uint8)._typed_storage()._new_shared(numel)
+    return torch.empty(0, dtype=torch.uint8).new(storage).view(shape)
 
-    def pad(name: str, fill, dtype, tail=()):
-        out = np.full((MAX_ACTORS, *tail), fill, dtype=dtype)
-        out[:m] = lab[name][rows]
-        return torch.from_numpy(out)
 
-    rank = np.asarray(lab["selected_rank"][rows])
-    selected = np.full(K, -1, dtype=np.int64)
-    for row, r in enumerate(rank):
-        if r >= 0:
-            selected[r] = row
-    mask = np.zeros(MAX_ACTORS, dtype=bool)
-    mask[:m] = True
-    return {
-        "actors": torch.from_numpy(actors),
-        "actor_class": pad("actor_class", 0, np.int64),
-        "actor_mask": torch.from_numpy(mask),
-        "image_view": pad("image_view", -1, np.int64),
-        "image_box": pad("image_box", 0.0, np.float32, (4,)),
-        "image_depth": pad("image_depth", 0.0, np.float32),
-        "relevance": pad("relevance", 0.0, np.float32),
-        "relevant": pad("relevant", False, bool),
-        "selected": torch.from_numpy(selected),
-        "actor_future": pad("actor_future", 0.0, np.float32, (T_A, FUTURE_FEATURES)),
-        "actor_future_mask": pad("actor_future_mask", False, bool, (T_A,)),
+_PADDED = (
+    # key, fill, dtype, trailing shape
+    ("actors", 0.0, np.float32, (ACTOR_FEATURES,)),
+    ("actor_class", 0, np.int64, ()),
+    ("image_view", -1, np.int64, ()),
+    ("image_box", 0.0, np.float32, (4,)),
+    ("image_depth", 0.0, np.float32, ()),
+    ("relevance", 0.0, np.float32, ()),
+    ("relevant", False, bool, ()),
+    ("actor_future", 0.0, np.float32, (T_A, FUTURE_FEATURES)),
+    ("actor_future_mask", False, bool, (T_A,)),
+)
+
+
+def sidecar_batch(items: list[tuple[RouteLabelArrays, int]]) -> dict[str, torch.Tensor]:
+    """The S_t group of several frames, each padded to ``MAX_ACTORS`` rows (nearest first)."""
+    b = len(items)
+    out = {
+        key: np.full((b, MAX_ACTORS, *tail), fill, dtype=dtype)
+        for key, fill, dtype, tail in _PADDED
     }
+    mask = np.zeros((b, MAX_ACTORS), dtype=bool)
+    selected = np.full((b, K), -1, dtype=np.int64)
+    for j, (lab, t) in enumerate(items):
+        rows = lab.actor_rows(t)
+        m = rows.stop - rows.start
+        for key, *_ in _PADDED:
+            out[key][j, :m] = lab[key][rows]
+        mask[j, :m] = True
+        rank = np.asarray(lab["selected_rank"][rows])
+        chosen = np.nonzero(rank >= 0)[0]
+        selected[j, rank[chosen]] = chosen
+    tensors = {key: torch.from_numpy(arr) for key, arr in out.items()}
+    return {
+        "actors": tensors["actors"],
+        "actor_class": tensors["actor_class"],
+        "actor_mask": torch.from_numpy(mask),
+        "image_view": tensors["image_view"],
+        "image_box": tensors["image_box"],
+        "image_depth": tensors["image_depth"],
+        "relevance": tensors["relevance"],
+        "relevant": tensors["relevant"],
+        "selected": torch.from_numpy(selected),
+        "actor_future": tensors["actor_future"],
+        "actor_future_mask": tensors["actor_future_mask"],
+    }
+
+
+def sidecar_tensors(lab: RouteLabelArrays, t: int) -> dict[str, torch.Tensor]:
+    """The S_t group of one frame."""
+    return {k: v[0] for k, v in sidecar_batch([(lab, t)]).items()}

@@ -8,12 +8,14 @@ never sees targets; the service calls the same function with decoded request ima
 from __future__ import annotations
 
 import io
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import torch
 from PIL import Image
+from torch.utils.data import default_collate
 
 from datamodules.constants import EGO_FEATURES, NUM_COMMANDS
 from datamodules.errors import DataError
@@ -47,13 +49,34 @@ class InputError(ValueError):
         self.field = field
 
 
-def resize_view(image: Image.Image, size: tuple[int, int]) -> np.ndarray:
-    """One view as ``[3, h, w]`` uint8 at the model's ``size = (w, h)``."""
-    if image.mode != "RGB":
-        image = image.convert("RGB")
-    if image.size != size:
-        image = image.resize(size, Image.BILINEAR)
-    return np.asarray(image, dtype=np.uint8).transpose(2, 0, 1)
+def to_chw(image) -> torch.Tensor:
+    """A view as a ``[3, h, w]`` uint8 tensor, from a PIL image or a CHW/HWC uint8 array."""
+    if isinstance(image, Image.Image):
+        if image.mode != "RGB":
+            image = image.convert("RGB")
+        # PIL's buffer is read-only; the view is only ever copied from, never written.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            return torch.from_numpy(np.asarray(image)).permute(2, 0, 1)
+    x = torch.from_numpy(image) if isinstance(image, np.ndarray) else torch.as_tensor(image)
+    if x.dtype != torch.uint8 or x.ndim != 3:
+        raise InputError("images", f"expected an RGB image, got a {tuple(x.shape)} {x.dtype} array")
+    if x.shape[0] != 3 and x.shape[-1] == 3:
+        x = x.permute(2, 0, 1)
+    if x.shape[0] != 3:
+        raise InputError("images", f"expected 3 colour channels, got shape {tuple(x.shape)}")
+    return x
+
+
+def resize_view(view: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """Bilinear (antialiased) resize of a ``[3, h, w]`` uint8 view to ``size = (w, h)``."""
+    w, h = size
+    if view.shape[1:] == (h, w):
+        return view
+    out = torch.nn.functional.interpolate(
+        view[None].float(), size=(h, w), mode="bilinear", antialias=True, align_corners=False
+    )
+    return out[0].round_().clamp_(0, 255).to(torch.uint8)
 
 
 def decode_image(source: bytes | Path | str, field: str = "image") -> Image.Image:
@@ -93,8 +116,22 @@ def _finite_vector(value, length: int, field: str) -> np.ndarray:
     return arr
 
 
+def fill_views(images: Sequence[Sequence], out: torch.Tensor, image_size: tuple[int, int]) -> None:
+    """Write decoded images ``[history][view]`` of any size into ``out [H, V, 3, h, w]``."""
+    history, n_views = out.shape[:2]
+    if len(images) != history:
+        raise InputError("images", f"expected {history} history frames, got {len(images)}")
+    for h, frame in enumerate(images):
+        if len(frame) != n_views:
+            raise InputError(
+                "images", f"history frame {h}: expected {n_views} views, got {len(frame)}"
+            )
+        for v, im in enumerate(frame):
+            out[h, v] = resize_view(to_chw(im), image_size)
+
+
 def build_inputs(
-    images: Sequence[Sequence[Image.Image]],
+    images: Sequence[Sequence] | torch.Tensor,
     ego: Sequence[float],
     command: int,
     target_point: Sequence[float],
@@ -102,22 +139,26 @@ def build_inputs(
     history: int,
     views: Sequence[str] = VIEWS,
 ) -> dict[str, torch.Tensor]:
-    """The ``inputs`` group from decoded images ``[history][view]`` of any size.
+    """The ``inputs`` group, validated, from decoded images ``[history][view]`` of any size
+    (PIL images or uint8 arrays, resized by :func:`resize_view`) or an already filled
+    ``[history, views, 3, h, w]`` uint8 tensor.
 
     ``ego`` is (speed m/s, longitudinal acceleration m/s², yaw rate rad/s), ``command`` a
     RoadOption 1..6 (VOID/-1 is not accepted here: callers normalise), ``target_point`` the
     route target in the ego frame (metres).
     """
-    if len(images) != history:
-        raise InputError("images", f"expected {history} history frames, got {len(images)}")
-    stack = []
-    for h, frame in enumerate(images):
-        if len(frame) != len(views):
+    width, height = image_size
+    shape = (history, len(views), 3, height, width)
+    if isinstance(images, torch.Tensor):
+        if tuple(images.shape) != shape or images.dtype != torch.uint8:
             raise InputError(
                 "images",
-                f"history frame {h}: expected {len(views)} views ({', '.join(views)}), got {len(frame)}",
+                f"expected a {shape} uint8 tensor, got {tuple(images.shape)} {images.dtype}",
             )
-        stack.append(np.stack([resize_view(im, image_size) for im in frame]))
+        out = images
+    else:
+        out = torch.empty(shape, dtype=torch.uint8)
+        fill_views(images, out, image_size)
     ego_arr = _finite_vector(ego, EGO_FEATURES, "ego")
     tp = _finite_vector(target_point, 2, "target_point")
     try:
@@ -130,19 +171,22 @@ def build_inputs(
     if not integral or not 1 <= cmd <= NUM_COMMANDS:
         raise InputError("command", f"expected a RoadOption 1..{NUM_COMMANDS}, got {command!r}")
     return {
-        "images": torch.from_numpy(np.stack(stack)),
+        "images": out,
         "ego": torch.tensor(ego_arr, dtype=torch.float32),
         "command": torch.tensor(cmd, dtype=torch.int64),
         "target_point": torch.tensor(tp, dtype=torch.float32),
     }
 
 
-def collate(samples: list[dict]) -> dict:
-    """Stack a list of samples group by group; ``meta`` values become lists."""
+def collate(samples: list[dict] | dict) -> dict:
+    """Stack samples group by group (straight into shared memory inside loader workers);
+    ``meta`` values become lists. A batch the dataset already assembled passes through."""
+    if isinstance(samples, dict):
+        return samples
     out: dict = {}
     for group in samples[0]:
         if group == "meta":
             out[group] = {k: [s[group][k] for s in samples] for k in samples[0][group]}
         else:
-            out[group] = {k: torch.stack([s[group][k] for s in samples]) for k in samples[0][group]}
+            out[group] = default_collate([s[group] for s in samples])
     return out

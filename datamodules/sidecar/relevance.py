@@ -104,10 +104,17 @@ def relevance(
     c_overlap = np.clip(1.0 - m_i / CORRIDOR_RADIUS_M, 0.0, 1.0)
     comps = np.stack([c_dist, c_relvel, c_ttc, c_lane, c_vru, c_overlap], axis=1)
     total = comps @ WEIGHTS
-    ranking = np.lexsort((d, -total))
+    ranking, selected = rank_actors(total, d, k)
+    return Relevance(comps, total, (c_ttc > 0) | (c_overlap > 0), ranking, selected)
+
+
+def rank_actors(
+    total: np.ndarray, distance: np.ndarray, k: int = K
+) -> tuple[np.ndarray, np.ndarray]:
+    """Order by score descending, ties by distance ascending (then index); the top ``k``
+    padded with -1."""
+    ranking = np.lexsort((np.arange(len(total)), distance, -np.asarray(total))).astype(np.int64)
     selected = np.full(k, -1, dtype=np.int64)
     top = ranking[:k]
     selected[: len(top)] = top
-    return Relevance(
-        comps, total, (c_ttc > 0) | (c_overlap > 0), ranking.astype(np.int64), selected
-    )
+    return ranking, selected
