@@ -96,6 +96,15 @@ def main() -> None:
             for f in history_frames(ref.frame, H):
                 paths += [str(p) for p in route.image_files(f)]
         raw = raw_decode_rate(paths, args.workers)
+        # Batch assembly in this process alone, against decoding the same files here.
+        t0 = time.perf_counter()
+        _decode(paths)
+        decode_one = len(paths) / (time.perf_counter() - t0)
+        n_batches = max(1, n_samples // args.batch_size)
+        t0 = time.perf_counter()
+        for k in range(n_batches):
+            ds.__getitems__(list(range(k * args.batch_size, (k + 1) * args.batch_size)))
+        assemble = n_batches * args.batch_size / (time.perf_counter() - t0)
         loader = dm.train_dataloader()
         it = iter(loader)
         next(it)  # worker start-up is not throughput
@@ -117,6 +126,10 @@ def main() -> None:
             f"training loader ({args.workers} workers):  {loader_rate:8.1f} samples/s = {loader_rate * per_sample:8.1f} images/s"
         )
         print(f"ratio loader / raw decode: {loader_rate * per_sample / raw:.2f}  (target >= 0.8)")
+        print(
+            f"one process: decode {decode_one:.1f} images/s, batch assembly {assemble:.1f} samples/s "
+            f"= {assemble * per_sample:.1f} images/s, ratio {assemble * per_sample / decode_one:.2f}"
+        )
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)

@@ -157,7 +157,9 @@ def test_rgb_full_and_views_give_identical_tensors(tmp_path):
         ds = SidecarDataset([route], [lab], [SampleRef(0, 20)], (64, 48), history=3)
         samples.append(ds[0])
         # The batched path decodes straight into the batch buffer: same pixels.
-        assert torch.equal(ds.__getitems__([0])["inputs"]["images"][0], samples[-1]["inputs"]["images"])
+        assert torch.equal(
+            ds.__getitems__([0])["inputs"]["images"][0], samples[-1]["inputs"]["images"]
+        )
     a, b = samples
     assert a["inputs"]["images"].shape == (3, 4, 3, 48, 64)
     assert torch.equal(a["inputs"]["images"], b["inputs"]["images"])
