@@ -59,7 +59,10 @@ class LMDriveDataModule(L.LightningDataModule):
         image_size: model input (width, height) per view.
         views: camera views fed to the model, in order.
         history: input history frames H (stride 5 frames).
-        sample_interval: use every n-th frame of a route as a sample.
+        sample_interval: use every n-th frame of a training route as a sample.
+        eval_sample_interval: the same for val/test (default: ``sample_interval``).
+        generate_preset: when ``root`` holds no dataset, generate this embedded preset there
+            first (``prepare_data``), e.g. ``quick``.
         batch_size, eval_batch_size: loader batch sizes.
         num_workers, pin_memory: DataLoader settings.
         seed: seed of the training sample order and the validation subset.
@@ -86,6 +89,8 @@ class LMDriveDataModule(L.LightningDataModule):
         views: tuple[str, ...] = VIEWS,
         history: int = H,
         sample_interval: int = 1,
+        eval_sample_interval: int | None = None,
+        generate_preset: str | None = None,
         batch_size: int = 16,
         eval_batch_size: int | None = None,
         num_workers: int = 2,
@@ -129,6 +134,8 @@ class LMDriveDataModule(L.LightningDataModule):
         self.views = tuple(views)
         self.history = history
         self.sample_interval = sample_interval
+        self.eval_sample_interval = eval_sample_interval or sample_interval
+        self.generate_preset = generate_preset
         self.batch_size = batch_size
         self.eval_batch_size = eval_batch_size or batch_size
         self.num_workers = num_workers
@@ -161,10 +168,32 @@ class LMDriveDataModule(L.LightningDataModule):
         return problems
 
     def prepare_data(self) -> None:
+        if self.generate_preset and not (self.root / "dataset_index.txt").exists():
+            self._generate()
         if self.build_missing:
             infos = list_routes(self.root)
             if self._label_problems(infos):
                 build_labels(self.root, self.label_workers, self.labels_root, progress=True)
+
+    def _generate(self) -> None:
+        import os
+
+        from datamodules.sim.errors import SimError
+        from datamodules.sim.generate import generate
+        from datamodules.sim.presets import get_preset
+
+        print(
+            f"no dataset at {self.root}: generating the embedded {self.generate_preset!r} preset there"
+        )
+        try:
+            generate(
+                self.root,
+                get_preset(self.generate_preset),
+                seed=0,
+                workers=max(1, os.cpu_count() or 1),
+            )
+        except SimError as exc:
+            raise DataError(str(exc.problem), exc.fix, self.root) from exc
 
     # --- splits and samples --------------------------------------------------------------
 
@@ -209,7 +238,8 @@ class LMDriveDataModule(L.LightningDataModule):
         for ri, lab in enumerate(labels):
             ok = np.asarray(lab["frame_ok"])
             wmask = np.asarray(lab["waypoint_mask"])
-            for t in range(first, len(ok), self.sample_interval):
+            interval = self.sample_interval if name == "train" else self.eval_sample_interval
+            for t in range(first, len(ok), interval):
                 valid = wmask[t, -1] if name != "train" else wmask[t].any()
                 if not valid:
                     continue

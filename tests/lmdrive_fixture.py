@@ -161,3 +161,37 @@ def turn(n: int = 60, speed: float = 5.0, radius: float = 10.0, left: bool = Tru
         y = radius * math.sin(a)
         out.append(Pose(x, y, math.pi / 2 + sign * a, speed))
     return out
+
+
+def mixed_route(i: int) -> FixtureRoute:
+    """Route ``i`` of a small labelled dataset: turns and straights, a lead car and a walker."""
+    poses = (
+        turn(45, 5.0, 10.0, left=i % 2 == 0)
+        if i % 3 == 0
+        else straight(45, 4.0 + i % 3, heading=0.3 * i)
+    )
+    actors = []
+    for p in poses:
+        c, s = math.cos(p.heading), math.sin(p.heading)
+        actors.append(
+            {
+                "20": FixtureActor(p.x + 12 * c, p.y + 12 * s, p.heading, p.speed * c, p.speed * s),
+                "21": FixtureActor(
+                    p.x + 8 * c - 4 * s, p.y + 8 * s + 4 * c, 0.0, tpe=1, half=(0.2, 0.3)
+                ),
+            }
+        )
+    return FixtureRoute(poses, actors)
+
+
+def labelled_dataset(root: Path, n: int = 15) -> Path:
+    """``n`` mixed routes over five towns and four weathers, with their sidecar labels."""
+    from datamodules.sidecar.build import build_labels
+
+    towns = ("01", "02", "03", "04", "05")
+    for i in range(n):
+        write_route(
+            root, f"routes_town{towns[i % 5]}_short_w{i % 4}_01_01_00_00_{i:02d}", mixed_route(i)
+        )
+    build_labels(root, workers=1, progress=False)
+    return root

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 import shutil
 
 import numpy as np
@@ -17,41 +16,12 @@ from datamodules.datamodule import LMDriveDataModule
 from datamodules.errors import DataError
 from datamodules.samples import INPUT_KEYS, SIDECAR_KEYS, TARGET_KEYS
 from datamodules.sidecar.build import build_labels
-from tests.lmdrive_fixture import FixtureActor, FixtureRoute, straight, turn, write_route
-
-TOWNS = ("01", "02", "03", "04", "05")
-
-
-def _fixture(i: int) -> FixtureRoute:
-    poses = (
-        turn(45, 5.0, 10.0, left=i % 2 == 0)
-        if i % 3 == 0
-        else straight(45, 4.0 + i % 3, heading=0.3 * i)
-    )
-    actors = []
-    for p in poses:
-        c, s = math.cos(p.heading), math.sin(p.heading)
-        actors.append(
-            {
-                "20": FixtureActor(p.x + 12 * c, p.y + 12 * s, p.heading, p.speed * c, p.speed * s),
-                "21": FixtureActor(
-                    p.x + 8 * c - 4 * s, p.y + 8 * s + 4 * c, 0.0, tpe=1, half=(0.2, 0.3)
-                ),
-            }
-        )
-    return FixtureRoute(poses, actors)
+from tests.lmdrive_fixture import labelled_dataset
 
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
-    root = tmp_path_factory.mktemp("lmdrive")
-    for i in range(15):
-        write_route(
-            root, f"routes_town{TOWNS[i % 5]}_short_w{i % 4}_01_01_00_00_{i:02d}", _fixture(i)
-        )
-    summary = build_labels(root, workers=1, progress=False)
-    assert summary["status"] == {"built": 15}
-    return root
+    return labelled_dataset(tmp_path_factory.mktemp("lmdrive"))
 
 
 def _dm(root, **kw) -> LMDriveDataModule:

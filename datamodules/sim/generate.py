@@ -13,7 +13,6 @@ import multiprocessing as mp
 import os
 import random
 import shutil
-import subprocess
 import tempfile
 import time
 import zlib
@@ -28,6 +27,7 @@ from datamodules.lmdrive.conventions import (
     MIN_ROUTE_FRAMES,
     rig_as_json,
 )
+from datamodules.provenance import git_revision
 from datamodules.sim.demand import Densities
 from datamodules.sim.episode import EpisodeRunner, EpisodeSpec, TownNetwork
 from datamodules.sim.errors import RouteDiscarded, SimError
@@ -70,20 +70,6 @@ def stamp(seed: int, index: int) -> str:
 
 def length_class(length_m: float) -> str:
     return "tiny" if length_m < 150.0 else "short" if length_m < 400.0 else "long"
-
-
-def git_revision() -> str:
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            cwd=Path(__file__).resolve().parent,
-            capture_output=True,
-            text=True,
-            check=False,
-        )
-        return out.stdout.strip() if out.returncode == 0 else "unknown"
-    except OSError:
-        return "unknown"
 
 
 # --- worker ------------------------------------------------------------------------------

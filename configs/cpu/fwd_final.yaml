@@ -1,0 +1,78 @@
+# Forward/final weighted RGB (fwd_final), cpu preset. Written by python -m lit_modules.presets.
+seed_everything: 0
+trainer:
+  default_root_dir: runs/cpu/fwd_final/seed0
+  accelerator: auto
+  devices: 1
+  gradient_clip_val: 1.0
+  log_every_n_steps: 10
+  max_steps: 1200
+  max_epochs: 12
+  precision: 32-true
+  val_check_interval: 400
+  check_val_every_n_epoch: null
+model:
+  config_id: fwd_final
+  interface: plain
+  encoder:
+    backbone: mobilenetv3_small_050
+    pretrained_path: null
+  planner:
+    hidden: 128
+    layers: 2
+    heads: 4
+    mlp_ratio: 4.0
+    dropout: 0.1
+    slot_layers: 1
+  losses:
+    wp: 1.0
+    obj: 0.0
+    attr: 0.0
+    sel: 0.0
+    dyn: 0.0
+    fwd: 0.5
+    lat: 0.0
+    wpd: 0.0
+    final: 0.0
+    fwdT: 0.0
+    sel_rank: 0.0
+  n_slots: 16
+  k: 5
+  lr: 0.0002
+  weight_decay: 0.0001
+data:
+  root: data/quick
+  image_size:
+  - 128
+  - 96
+  history: 2
+  batch_size: 16
+  num_workers: 2
+  pin_memory: false
+  sample_interval: 2
+  eval_sample_interval: 10
+  subset_val_size: 256
+  labels_dir: null
+  build_labels: true
+  label_workers: 2
+  generate_preset: quick
+  split_mode: route
+  split_ratio:
+  - 0.759129
+  - 0.120435
+  - 0.120435
+  split_seed: 0
+  views:
+  - front
+  - left
+  - right
+  - rear
+  seed: 0
+  teacher: none
+  teacher_file: null
+  sidecar_in_eval: true
+run:
+  checkpoint_every_n_steps: 400
+  subset_val_every_n_steps: 200
+  early_stop_patience: 3
+  resume: true

@@ -1,0 +1,135 @@
+"""Typed, frozen configuration of a model and its losses, validated at construction.
+
+A configuration is one row of the control ladder: an interface (which model), its sizes,
+and the weight of every loss term. A weight of 0 disables a term without removing a
+module, so all student-interface rows have identical parameter counts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+from datamodules.constants import N_SLOTS, T_A, H, K, T
+
+INTERFACES = ("plain", "student", "sim_state", "sim_state_dyn", "oracle", "ego_status", "const_vel")
+DEPLOYABLE = ("plain", "student", "ego_status", "const_vel")
+# Loss terms each interface provides; a positive weight on any other term is refused.
+TERMS_BY_INTERFACE = {
+    "plain": {"wp", "fwd", "wpd", "final", "fwdT"},
+    "student": {"wp", "obj", "attr", "sel", "dyn", "fwd", "lat", "wpd", "final", "fwdT"},
+    "sim_state": {"wp", "fwd"},
+    "sim_state_dyn": {"wp", "fwd"},
+    "oracle": {"wp", "fwd"},
+    "ego_status": {"wp", "fwd"},
+    "const_vel": set(),
+}
+TEACHER_TERMS = ("lat", "wpd", "final", "fwdT")
+
+
+class ConfigError(ValueError):
+    """A configuration that cannot be built; the message names the setting and the fix."""
+
+
+@dataclass(frozen=True)
+class EncoderConfig:
+    """The shared image encoder: any timm backbone, weights only from a local file."""
+
+    backbone: str = "mobilenetv3_small_050"
+    pretrained_path: str | None = None
+    image_size: tuple[int, int] = (128, 96)
+    views: int = 4
+    history: int = H
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Transformer sizes shared by the slot decoder and the waypoint planner."""
+
+    hidden: int = 128
+    layers: int = 2
+    heads: int = 4
+    mlp_ratio: float = 4.0
+    dropout: float = 0.1
+    slot_layers: int = 1
+
+
+@dataclass(frozen=True)
+class LossWeights:
+    """λ of every term (DESIGN §7). ``sel_rank`` weighs the ranking part of L_sel."""
+
+    wp: float = 1.0
+    obj: float = 0.0
+    attr: float = 0.0
+    sel: float = 0.0
+    dyn: float = 0.0
+    fwd: float = 0.0
+    lat: float = 0.0
+    wpd: float = 0.0
+    final: float = 0.0
+    fwdT: float = 0.0
+    sel_rank: float = 0.0
+
+    def active(self) -> set[str]:
+        return {k for k, v in asdict(self).items() if k != "sel_rank" and v > 0}
+
+    def uses_teacher(self) -> bool:
+        return any(getattr(self, t) > 0 for t in TEACHER_TERMS)
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """One ladder configuration."""
+
+    config_id: str = "ru_sidecar"
+    interface: str = "student"
+    encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    losses: LossWeights = field(default_factory=LossWeights)
+    n_slots: int = N_SLOTS
+    k: int = K
+    horizon: int = T
+    actor_horizon: int = T_A
+
+    def __post_init__(self) -> None:
+        if self.interface not in INTERFACES:
+            raise ConfigError(
+                f"unknown interface {self.interface!r}; choose one of {', '.join(INTERFACES)}"
+            )
+        allowed = TERMS_BY_INTERFACE[self.interface]
+        extra = sorted(self.losses.active() - allowed)
+        if extra:
+            raise ConfigError(
+                f"config {self.config_id!r}: the {self.interface} interface has no "
+                f"{', '.join('λ_' + t for t in extra)} term; set "
+                f"{', '.join('losses.' + t for t in extra)} to 0 or use the student interface"
+            )
+        if self.interface != "const_vel" and self.losses.wp <= 0 and self.losses.fwd <= 0:
+            raise ConfigError(
+                f"config {self.config_id!r} trains no waypoint loss (losses.wp and losses.fwd are 0)"
+            )
+        if self.k > self.n_slots:
+            raise ConfigError(f"k={self.k} exceeds n_slots={self.n_slots}")
+        if self.planner.hidden % self.planner.heads:
+            raise ConfigError(
+                f"planner.hidden={self.planner.hidden} is not divisible by planner.heads={self.planner.heads}"
+            )
+
+    @property
+    def deployable(self) -> bool:
+        return self.interface in DEPLOYABLE
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @staticmethod
+    def from_dict(d: dict) -> ModelConfig:
+        d = dict(d)
+        enc = dict(d.pop("encoder", {}))
+        if "image_size" in enc:
+            enc["image_size"] = tuple(enc["image_size"])
+        return ModelConfig(
+            encoder=EncoderConfig(**enc),
+            planner=PlannerConfig(**d.pop("planner", {})),
+            losses=LossWeights(**d.pop("losses", {})),
+            **d,
+        )

@@ -1,0 +1,153 @@
+"""``python -m lit_modules.fit [--config configs/<preset>/<id>.yaml] [overrides]``: train one
+ladder configuration with LightningCLI.
+
+With no arguments it trains ``ru_sidecar`` (``cpu`` preset) on the embedded ``quick``
+dataset, generating the data and its labels first when they are absent. The protocol:
+AdamW, gradient clipping, bf16 where the device has it, max steps, a checkpoint every N
+steps plus ``last.ckpt``, subset validation every M steps, full validation, an epoch
+limit, plateau early stopping, the best checkpoint by validation FDE, and resuming from
+``last.ckpt`` when the run directory has one.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+from lightning.pytorch.callbacks import EarlyStopping, ModelCheckpoint
+from lightning.pytorch.cli import LightningCLI
+from lightning.pytorch.loggers import CSVLogger
+
+from datamodules.datamodule import LMDriveDataModule
+from datamodules.errors import DataError
+from lit_modules.callbacks import SubsetValidation
+from lit_modules.config import ConfigError
+from lit_modules.module import LadderModule
+
+CONFIGS = Path(__file__).resolve().parent.parent / "configs"
+DEFAULT_CONFIG = CONFIGS / "cpu" / "ru_sidecar.yaml"
+MONITOR = "val/fde"
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """Checkpointing and validation cadence of a run.
+
+    Args:
+        checkpoint_every_n_steps: a periodic checkpoint every N optimizer steps.
+        subset_val_every_n_steps: subset validation every M steps (0 disables it).
+        early_stop_patience: full validations without a better FDE before stopping.
+        resume: continue from ``<run>/checkpoints/last.ckpt`` when it exists.
+    """
+
+    checkpoint_every_n_steps: int = 1000
+    subset_val_every_n_steps: int = 2000
+    early_stop_patience: int = 4
+    resume: bool = True
+
+
+def bf16_supported() -> bool:
+    return torch.cuda.is_available() and torch.cuda.is_bf16_supported()
+
+
+class LadderCLI(LightningCLI):
+    """LightningCLI with the ladder's links, callbacks, logger and precision rule."""
+
+    def add_arguments_to_parser(self, parser) -> None:
+        parser.add_class_arguments(RunOptions, "run")
+        parser.link_arguments("data.image_size", "model.encoder.image_size", apply_on="parse")
+        parser.link_arguments("data.history", "model.encoder.history", apply_on="parse")
+        parser.link_arguments("data.views", "model.encoder.views", compute_fn=len, apply_on="parse")
+
+    def before_instantiate_classes(self) -> None:
+        trainer = self.config["trainer"]
+        precision = str(trainer.get("precision"))
+        if "bf16" in precision and not bf16_supported():
+            print(
+                f"precision {precision} needs a bf16-capable GPU; using 32-true on this device",
+                file=sys.stderr,
+            )
+            trainer["precision"] = "32-true"
+
+    def instantiate_trainer(self, **kwargs):
+        cfg = dict(self._get(self.config_init, "trainer", default={}))
+        run: RunOptions = self._get(self.config_init, "run")
+        root = Path(cfg.get("default_root_dir") or "runs/default")
+        ckpt_dir = root / "checkpoints"
+        callbacks = [
+            ModelCheckpoint(
+                dirpath=ckpt_dir, filename="best", monitor=MONITOR, mode="min", save_top_k=1
+            ),
+            ModelCheckpoint(
+                dirpath=ckpt_dir,
+                filename="step-{step}",
+                every_n_train_steps=run.checkpoint_every_n_steps,
+                save_top_k=-1,
+                save_last=True,
+            ),
+            EarlyStopping(
+                monitor=MONITOR, mode="min", patience=run.early_stop_patience, check_finite=False
+            ),
+        ]
+        if run.subset_val_every_n_steps > 0:
+            callbacks.append(SubsetValidation(run.subset_val_every_n_steps))
+        if cfg.get("logger") in (None, True):
+            kwargs["logger"] = CSVLogger(str(root), name="", version="")
+        callbacks = [
+            self._get(self.config_init, c) for c in self._parser(self.subcommand).callback_keys
+        ] + callbacks
+        return self._instantiate_trainer({**cfg, **kwargs}, callbacks)
+
+
+def build_cli(args: list[str] | None = None) -> LadderCLI:
+    return LadderCLI(
+        LadderModule,
+        LMDriveDataModule,
+        run=False,
+        args=args,
+        seed_everything_default=0,
+        parser_kwargs={"default_config_files": [str(DEFAULT_CONFIG)]},
+        save_config_kwargs={"overwrite": True},
+    )
+
+
+def main(args: list[str] | None = None) -> int:
+    try:
+        cli = build_cli(args)
+    except (ConfigError, DataError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    model, trainer, dm = cli.model, cli.trainer, cli.datamodule
+    if model.cfg.interface == "const_vel":
+        print(
+            "error: const_vel has no parameters to train; evaluate it with python -m lit_modules.evaluate",
+            file=sys.stderr,
+        )
+        return 2
+    model.run_config = cli.parser.dump(cli.config, format="yaml", skip_none=False)
+    root = Path(trainer.default_root_dir)
+    last = root / "checkpoints" / "last.ckpt"
+    ckpt = str(last) if cli.config["run"]["resume"] and last.exists() else None
+    if ckpt:
+        print(f"resuming from {ckpt}")
+    try:
+        trainer.fit(model, datamodule=dm, ckpt_path=ckpt)
+    except (ConfigError, DataError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    best = trainer.checkpoint_callback.best_model_path if trainer.checkpoint_callback else ""
+    score = trainer.checkpoint_callback.best_model_score if trainer.checkpoint_callback else None
+    metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("val/")}
+    print(
+        f"validation: ADE {metrics.get('val/ade', float('nan')):.3f} m  FDE {metrics.get('val/fde', float('nan')):.3f} m"
+    )
+    print(
+        f"best checkpoint (val FDE {float(score) if score is not None else float('nan'):.3f} m): {best}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

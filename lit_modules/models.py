@@ -1,0 +1,252 @@
+"""The ladder's models as plain ``nn.Module``s.
+
+Deployable models (plain, student, ego-status, constant velocity) take exactly the inputs
+group as keyword arguments (``images, ego, command, target_point``): passing a sidecar key
+is a TypeError. Non-deployable models additionally take the simulator actor table.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from datamodules.constants import ACTOR_FEATURES, FUTURE_FEATURES, WAYPOINT_STRIDE
+from datamodules.lmdrive.conventions import FRAME_RATE_HZ
+from datamodules.samples import INPUT_KEYS
+from lit_modules.blocks import (
+    EGO_ROUTE_DIM,
+    Conditioning,
+    Planner,
+    decoder_stack,
+    ego_route_features,
+    gather_rows,
+    mlp,
+)
+from lit_modules.config import ModelConfig
+from lit_modules.encoder import ImageEncoder
+
+N_CLASSES = 3
+N_VIEWS = 4
+
+
+class WaypointModel(nn.Module):
+    """Common interface: ``predict(inputs)`` checks the keys, then calls ``forward``."""
+
+    deployable = True
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        self.cfg = cfg
+
+    def predict(self, inputs: dict[str, torch.Tensor], **privileged) -> dict[str, torch.Tensor]:
+        extra = set(inputs) - set(INPUT_KEYS)
+        if extra:
+            raise TypeError(
+                f"{type(self).__name__} takes only {INPUT_KEYS}; got also {sorted(extra)}"
+            )
+        if self.deployable and privileged:
+            raise TypeError(
+                f"{type(self).__name__} is deployable and takes no privileged inputs ({sorted(privileged)})"
+            )
+        return self(**inputs, **privileged)
+
+
+class PlainModel(WaypointModel):
+    """The plain waypoint-only RGB baseline: ρ(e, r) attends to the visual tokens."""
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__(cfg)
+        d = cfg.planner.hidden
+        self.encoder = ImageEncoder(cfg.encoder, d)
+        self.rho = Conditioning(d, cfg.planner.dropout)
+        self.planner = Planner(cfg.planner, cfg.horizon)
+
+    def forward(self, images, ego, command, target_point) -> dict[str, torch.Tensor]:
+        tokens = self.encoder(images)
+        q = self.rho(ego, command, target_point)
+        wp, c = self.planner(q, tokens)
+        return {"waypoints": wp, "latent": c}
+
+
+class StudentModel(WaypointModel):
+    """The student interface: slots, their heads, the selector's hard TopK, the dynamics
+    head, η, and the planner over the selected actor-future tokens."""
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__(cfg)
+        p = cfg.planner
+        d = p.hidden
+        self.encoder = ImageEncoder(cfg.encoder, d)
+        self.rho = Conditioning(d, p.dropout)
+        self.slot_queries = nn.Parameter(torch.randn(cfg.n_slots, d) * 0.02)
+        self.slot_decoder = decoder_stack(p, p.slot_layers)
+        self.heads = nn.ModuleDict(
+            {
+                "objectness": nn.Linear(d, 1),
+                "class": nn.Linear(d, N_CLASSES),
+                "centre": mlp([d, d, 2]),
+                "size": nn.Linear(d, 3),
+                "heading": nn.Linear(d, 2),
+                "velocity": nn.Linear(d, 2),
+                "depth": nn.Linear(d, 1),
+                "view": nn.Linear(d, N_VIEWS),
+                "box": nn.Linear(d, 4),
+            }
+        )
+        self.selector = mlp([2 * d, d, 1], p.dropout)
+        fut = cfg.actor_horizon * FUTURE_FEATURES
+        self.dynamics = mlp([2 * d, d, fut], p.dropout)
+        self.eta = mlp([d + fut, d, d], p.dropout)
+        self.planner = Planner(p, cfg.horizon)
+
+    def forward(self, images, ego, command, target_point) -> dict[str, torch.Tensor]:
+        cfg = self.cfg
+        tokens = self.encoder(images)
+        q = self.rho(ego, command, target_point)
+        b = q.shape[0]
+        queries = self.slot_queries[None].expand(b, -1, -1) + q[:, None]
+        o = self.slot_decoder(queries, tokens)  # O: [B, N, d]
+        h = self.heads
+        slots = {
+            "objectness": h["objectness"](o).squeeze(-1),
+            "class": h["class"](o),
+            "centre": h["centre"](o) * 20.0,
+            "size": nn.functional.softplus(h["size"](o)),
+            "heading": h["heading"](o),
+            "velocity": h["velocity"](o) * 5.0,
+            "depth": nn.functional.softplus(h["depth"](o)).squeeze(-1) * 10.0,
+            "view": h["view"](o),
+            "box": torch.sigmoid(h["box"](o)),
+        }
+        qn = q[:, None].expand(-1, o.shape[1], -1)
+        scores = self.selector(torch.cat([o, qn], dim=-1)).squeeze(-1)  # ŝ: [B, N]
+        selected = scores.topk(cfg.k, dim=1).indices  # hard TopK of the model's own scores
+        o_k = o.gather(1, selected[..., None].expand(-1, -1, o.shape[-1]))
+        qk = q[:, None].expand(-1, cfg.k, -1)
+        futures = self.dynamics(torch.cat([o_k, qk], dim=-1))
+        z_dyn = self.eta(torch.cat([o_k, futures], dim=-1))
+        wp, c = self.planner(q, z_dyn)
+        return {
+            "waypoints": wp,
+            "latent": c,
+            "slots": slots,
+            "scores": scores,
+            "selected": selected,
+            "futures": futures.view(b, cfg.k, cfg.actor_horizon, FUTURE_FEATURES),
+        }
+
+
+class SimStateModel(WaypointModel):
+    """φ_obj(A_t): the exact actor table as tokens for the same conditioning and planner
+    (non-deployable). With ``use_futures`` it also sees the actors' true futures (the
+    actor-dynamics diagnostic)."""
+
+    deployable = False
+
+    def __init__(self, cfg: ModelConfig, use_futures: bool = False):
+        super().__init__(cfg)
+        d = cfg.planner.hidden
+        self.use_futures = use_futures
+        extra = cfg.actor_horizon * (FUTURE_FEATURES + 1) if use_futures else 0
+        self.phi = mlp([ACTOR_FEATURES + N_CLASSES + extra, d, d], cfg.planner.dropout)
+        self.rho = Conditioning(d, cfg.planner.dropout)
+        self.planner = Planner(cfg.planner, cfg.horizon)
+
+    def tokens(
+        self, actors, actor_class, actor_future=None, actor_future_mask=None
+    ) -> torch.Tensor:
+        feats = [
+            actors,
+            nn.functional.one_hot(actor_class.clamp(0, N_CLASSES - 1), N_CLASSES).to(actors.dtype),
+        ]
+        if self.use_futures:
+            m = actor_future_mask.to(actors.dtype)
+            feats += [(actor_future * m[..., None]).flatten(2), m]
+        return self.phi(torch.cat(feats, dim=-1))
+
+    def forward(
+        self,
+        images,
+        ego,
+        command,
+        target_point,
+        actors,
+        actor_class,
+        actor_mask,
+        actor_future=None,
+        actor_future_mask=None,
+    ) -> dict[str, torch.Tensor]:
+        del images  # the simulator-state path does not look at the cameras
+        q = self.rho(ego, command, target_point)
+        tok = self.tokens(actors, actor_class, actor_future, actor_future_mask)
+        wp, c = self.planner(q, tok, pad=~actor_mask)
+        return {"waypoints": wp, "latent": c}
+
+
+class OracleSelectedModel(SimStateModel):
+    """The oracle sidecar-selected actor diagnostic: the planner sees the exact current
+    states of the sidecar's top-K actors instead of model-selected slots."""
+
+    def forward(
+        self, images, ego, command, target_point, actors, actor_class, actor_mask, selected
+    ):
+        del images, actor_mask
+        q = self.rho(ego, command, target_point)
+        tok = self.tokens(gather_rows(actors, selected), gather_rows(actor_class, selected))
+        wp, c = self.planner(q, tok, pad=selected < 0)
+        return {"waypoints": wp, "latent": c}
+
+
+class EgoStatusModel(WaypointModel):
+    """The "blind" reference: waypoints from ego state and route alone."""
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__(cfg)
+        d = cfg.planner.hidden
+        self.net = mlp([EGO_ROUTE_DIM, d, d, 2 * cfg.horizon], cfg.planner.dropout)
+
+    def forward(self, images, ego, command, target_point) -> dict[str, torch.Tensor]:
+        del images
+        wp = self.net(ego_route_features(ego, command, target_point)).view(
+            ego.shape[0], self.cfg.horizon, 2
+        )
+        return {"waypoints": wp}
+
+
+class ConstantVelocityModel(WaypointModel):
+    """The constant-velocity reference: straight ahead at the current speed; no parameters."""
+
+    def forward(self, images, ego, command, target_point) -> dict[str, torch.Tensor]:
+        del images, command, target_point
+        dt = WAYPOINT_STRIDE / FRAME_RATE_HZ
+        t = torch.arange(1, self.cfg.horizon + 1, device=ego.device, dtype=ego.dtype) * dt
+        x = ego[:, :1] * t[None]
+        return {"waypoints": torch.stack([x, torch.zeros_like(x)], dim=-1)}
+
+
+def build_model(cfg: ModelConfig) -> WaypointModel:
+    return {
+        "plain": PlainModel,
+        "student": StudentModel,
+        "sim_state": SimStateModel,
+        "sim_state_dyn": lambda c: SimStateModel(c, use_futures=True),
+        "oracle": OracleSelectedModel,
+        "ego_status": EgoStatusModel,
+        "const_vel": ConstantVelocityModel,
+    }[cfg.interface](cfg)
+
+
+def privileged_inputs(
+    cfg: ModelConfig, sidecar: dict[str, torch.Tensor]
+) -> dict[str, torch.Tensor]:
+    """The simulator-state keys a non-deployable model takes (empty for deployable ones)."""
+    if cfg.interface in ("sim_state",):
+        return {k: sidecar[k] for k in ("actors", "actor_class", "actor_mask")}
+    if cfg.interface == "sim_state_dyn":
+        return {
+            k: sidecar[k]
+            for k in ("actors", "actor_class", "actor_mask", "actor_future", "actor_future_mask")
+        }
+    if cfg.interface == "oracle":
+        return {k: sidecar[k] for k in ("actors", "actor_class", "actor_mask", "selected")}
+    return {}

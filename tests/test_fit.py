@@ -1,0 +1,210 @@
+"""Training through LightningCLI: the protocol's checkpoints, resume, provenance, teacher
+export, checkpoint round trips and build-time errors, on a small hand-made dataset."""
+
+from __future__ import annotations
+
+import shutil
+
+import lightning as L
+import pyarrow.parquet as pq
+import pytest
+import torch
+import yaml
+
+from datamodules.datamodule import LMDriveDataModule
+from lit_modules import export_teacher, fit
+from lit_modules.checkpoint import load_module, read_checkpoint
+from lit_modules.module import LadderModule
+from lit_modules.presets import config_path
+from tests.lmdrive_fixture import labelled_dataset
+
+SMALL = [
+    "--model.planner.hidden",
+    "32",
+    "--model.planner.layers",
+    "1",
+    "--model.planner.heads",
+    "2",
+    "--data.image_size",
+    "[64, 48]",
+    "--data.num_workers",
+    "0",
+    "--data.batch_size",
+    "4",
+    "--data.split_ratio",
+    "[0.6, 0.2, 0.2]",
+    "--data.generate_preset",
+    "null",
+    "--data.sample_interval",
+    "3",
+    "--data.eval_sample_interval",
+    "3",
+    "--trainer.enable_progress_bar",
+    "false",
+    "--trainer.log_every_n_steps",
+    "1",
+]
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    return labelled_dataset(tmp_path_factory.mktemp("fitdata"))
+
+
+def _fit(config_id: str, root, run_dir, steps: int, *extra: str) -> int:
+    return fit.main(
+        [
+            "--config",
+            str(config_path(config_id, "cpu")),
+            "--data.root",
+            str(root),
+            "--trainer.default_root_dir",
+            str(run_dir),
+            "--trainer.max_steps",
+            str(steps),
+            "--trainer.val_check_interval",
+            "3",
+            "--run.checkpoint_every_n_steps",
+            "3",
+            "--run.subset_val_every_n_steps",
+            "2",
+            *SMALL,
+            *extra,
+        ]
+    )
+
+
+def test_fit_checkpoints_provenance_and_resume(dataset, tmp_path, capsys):
+    run = tmp_path / "run"
+    assert _fit("ru_sidecar", dataset, run, 6) == 0
+    out = capsys.readouterr().out
+    assert "best checkpoint" in out and "validation: ADE" in out
+    ck = run / "checkpoints"
+    assert (
+        (ck / "best.ckpt").exists()
+        and (ck / "last.ckpt").exists()
+        and (ck / "step-step=3.ckpt").exists()
+    )
+    entry = read_checkpoint(ck / "best.ckpt")["ru_sidecar"]
+    assert entry["model_config"]["config_id"] == "ru_sidecar"
+    run_cfg = yaml.safe_load(entry["run_config"])
+    assert run_cfg["data"]["root"] == str(dataset) and run_cfg["model"]["losses"]["dyn"] == 1.0
+    prov = entry["provenance"]
+    assert prov["git_revision"] and "torch" in prov["versions"] and prov["device"]
+    assert prov["precision"] == "32-true" and prov["data"]["splits"]["train"]["routes"] == 9
+    assert prov["data"]["generator_hash"]
+    metrics = (run / "metrics.csv").read_text()
+    assert "val/fde" in metrics and "val_subset/fde" in metrics and "train/dyn" in metrics
+    # Resume from last.ckpt and carry on to step 9.
+    assert _fit("ru_sidecar", dataset, run, 9) == 0
+    assert "resuming from" in capsys.readouterr().out
+    assert read_checkpoint(ck / "last.ckpt")["global_step"] == 9
+
+
+def test_checkpoint_round_trip_reproduces_predictions(dataset, tmp_path):
+    dm = LMDriveDataModule(
+        root=str(dataset),
+        image_size=(64, 48),
+        history=2,
+        num_workers=0,
+        batch_size=4,
+        split_ratio=(0.6, 0.2, 0.2),
+    )
+    module = LadderModule(
+        config_id="wp_student",
+        interface="student",
+        losses={"wp": 1.0, "fwd": 0.5},
+        planner={"hidden": 32, "layers": 1, "heads": 2},
+        encoder={"image_size": (64, 48), "history": 2},
+    )
+    trainer = L.Trainer(
+        max_steps=3,
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        limit_val_batches=0,
+    )
+    trainer.fit(module, datamodule=dm)
+    path = tmp_path / "m.ckpt"
+    trainer.save_checkpoint(path)
+    loaded, entry = load_module(path)
+    module.eval()
+    batch = next(iter(dm.val_dataloader()))
+    with torch.no_grad():
+        a, b = module(batch), loaded(batch)
+    assert torch.equal(a["waypoints"], b["waypoints"]) and torch.equal(a["selected"], b["selected"])
+    assert entry["model_config"] == module.cfg.to_dict()
+
+
+def test_checkpoint_from_another_config_is_refused(dataset, tmp_path, capsys):
+    run = tmp_path / "run"
+    assert _fit("plain_wp", dataset, run, 3) == 0
+    capsys.readouterr()
+    assert _fit("wp_student", dataset, run, 6) == 2
+    err = capsys.readouterr().err
+    assert "'plain_wp'" in err and "differs" in err and "new run directory" in err
+
+
+def test_build_time_errors(dataset, tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        _fit("plain_wp", dataset, tmp_path / "a", 2, "--model.bogus_key", "1")
+    capsys.readouterr()
+    assert _fit("plain_wp", dataset, tmp_path / "b", 2, "--model.losses.obj", "1.0") == 2
+    assert "plain interface has no λ_obj" in capsys.readouterr().err
+    assert (
+        _fit(
+            "wp_student_teacher",
+            dataset,
+            tmp_path / "c",
+            2,
+            "--data.teacher_file",
+            str(tmp_path / "none.parquet"),
+        )
+        == 2
+    )
+    assert "teacher export not found" in capsys.readouterr().err
+    assert _fit("wp_student", dataset, tmp_path / "d", 2, "--model.losses.wpd", "0.05") == 2
+    assert "provides no teacher targets" in capsys.readouterr().err
+    assert _fit("const_vel", dataset, tmp_path / "e", 2) == 2
+
+
+def test_teacher_export_feeds_teacher_aligned_training(dataset, tmp_path, capsys):
+    teacher_run = tmp_path / "teacher"
+    assert _fit("sim_state", dataset, teacher_run, 3) == 0
+    out = tmp_path / "teacher.parquet"
+    assert (
+        export_teacher.main(
+            ["--ckpt", str(teacher_run / "checkpoints" / "last.ckpt"), "--out", str(out)]
+        )
+        == 0
+    )
+    table = pq.read_table(out).to_pydict()
+    assert set(table["split"]) == {"train", "val", "test"}
+    assert (
+        len(set(table["sample_id"])) == len(table["sample_id"]) and len(table["waypoints"][0]) == 12
+    )
+    capsys.readouterr()
+    assert (
+        _fit(
+            "wp_student_teacher", dataset, tmp_path / "student", 3, "--data.teacher_file", str(out)
+        )
+        == 0
+    )
+    assert (
+        _fit("shuffled_teacher", dataset, tmp_path / "shuffled", 3, "--data.teacher_file", str(out))
+        == 0
+    )
+    plain = tmp_path / "plain"
+    assert _fit("plain_wp", dataset, plain, 3) == 0
+    assert (
+        export_teacher.main(
+            [
+                "--ckpt",
+                str(plain / "checkpoints" / "last.ckpt"),
+                "--out",
+                str(tmp_path / "x.parquet"),
+            ]
+        )
+        == 2
+    )
+    shutil.rmtree(plain)

@@ -1,0 +1,267 @@
+"""Models, matcher, selector and losses on synthetic batches."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+import torch
+
+from lit_modules.config import ConfigError, EncoderConfig, LossWeights, ModelConfig, PlannerConfig
+from lit_modules.losses import compute_losses
+from lit_modules.matching import greedy_match
+from lit_modules.models import build_model, privileged_inputs
+from lit_modules.presets import ALL, render
+
+SMALL_ENC = EncoderConfig(backbone="mobilenetv3_small_050", image_size=(64, 48), views=4, history=2)
+SMALL_PLAN = PlannerConfig(hidden=32, layers=1, heads=2, mlp_ratio=2.0, dropout=0.0, slot_layers=1)
+
+
+def cfg_for(config_id: str, **kw) -> ModelConfig:
+    m = render(config_id, "cpu")["model"]
+    return ModelConfig(
+        config_id=config_id,
+        interface=m["interface"],
+        encoder=SMALL_ENC,
+        planner=SMALL_PLAN,
+        losses=LossWeights(**m["losses"]),
+        **kw,
+    )
+
+
+def batch(b: int = 3, a: int = 64, seed: int = 0, teacher: bool = False) -> dict:
+    g = torch.Generator().manual_seed(seed)
+    n_valid = [7, 0, 3][:b] + [5] * max(0, b - 3)
+    mask = torch.zeros(b, a, dtype=torch.bool)
+    for i, n in enumerate(n_valid):
+        mask[i, :n] = True
+    actors = torch.randn(b, a, 10, generator=g) * 5
+    selected = torch.full((b, 5), -1, dtype=torch.int64)
+    for i, n in enumerate(n_valid):
+        selected[i, : min(5, n)] = torch.arange(min(5, n))
+    out = {
+        "inputs": {
+            "images": torch.randint(0, 255, (b, 2, 4, 3, 48, 64), dtype=torch.uint8, generator=g),
+            "ego": torch.tensor([[5.0, 0.3, 0.01]] * b),
+            "command": torch.tensor([4, 1, 2][:b] + [3] * max(0, b - 3)),
+            "target_point": torch.tensor([[20.0, 1.0]] * b),
+        },
+        "targets": {
+            "waypoints": torch.cumsum(torch.full((b, 6, 2), 0.5), 1) * torch.tensor([5.0, 0.2]),
+            "waypoint_mask": torch.ones(b, 6, dtype=torch.bool),
+        },
+        "sidecar": {
+            "actors": actors,
+            "actor_class": torch.randint(0, 3, (b, a), generator=g),
+            "actor_mask": mask,
+            "image_view": torch.randint(-1, 4, (b, a), generator=g),
+            "image_box": torch.rand(b, a, 4, generator=g),
+            "image_depth": torch.rand(b, a, generator=g) * 30,
+            "relevance": torch.rand(b, a, generator=g) * 5,
+            "relevant": torch.rand(b, a, generator=g) > 0.5,
+            "selected": selected,
+            "actor_future": torch.randn(b, a, 6, 6, generator=g),
+            "actor_future_mask": torch.rand(b, a, 6, generator=g) > 0.3,
+        },
+    }
+    out["targets"]["waypoint_mask"][1, 4:] = False
+    if teacher:
+        out["teacher"] = {"teacher_waypoints": out["targets"]["waypoints"] + 0.3}
+    return out
+
+
+def run(model, b):
+    priv = privileged_inputs(model.cfg, b["sidecar"]) if not model.cfg.deployable else {}
+    return model.predict(b["inputs"], **priv)
+
+
+@pytest.mark.parametrize("config_id", sorted(ALL))
+def test_output_shapes_for_every_configuration(config_id):
+    cfg = cfg_for(config_id)
+    model = build_model(cfg).eval()
+    b = batch()
+    out = run(model, b)
+    assert out["waypoints"].shape == (3, 6, 2) and torch.isfinite(out["waypoints"]).all()
+    if cfg.interface == "student":
+        assert out["slots"]["centre"].shape == (3, 16, 2)
+        assert out["slots"]["class"].shape == (3, 16, 3) and out["slots"]["view"].shape == (
+            3,
+            16,
+            4,
+        )
+        assert out["slots"]["box"].shape == (3, 16, 4) and out["slots"]["depth"].shape == (3, 16)
+        assert out["scores"].shape == (3, 16) and out["selected"].shape == (3, 5)
+        assert out["futures"].shape == (3, 5, 6, 6)
+    if cfg.interface != "const_vel":
+        terms = compute_losses(
+            out, b if not cfg.losses.uses_teacher() else batch(teacher=True), cfg.losses
+        )
+        assert torch.isfinite(terms["total"])
+        assert set(terms) - {"total"} == cfg.losses.active()
+
+
+def test_student_configurations_have_identical_parameter_counts():
+    counts = {
+        cid: sum(p.numel() for p in build_model(cfg_for(cid)).parameters())
+        for cid, row in ALL.items()
+        if row[1] == "student"
+    }
+    assert len(counts) == 7 and len(set(counts.values())) == 1, counts
+
+
+def _brute_force(pred, actors, mask):
+    n, a = pred.shape[0], actors.shape[0]
+    pairs = sorted(
+        (float(torch.dist(pred[i].double(), actors[j].double())), i, j)
+        for i in range(n)
+        for j in range(a)
+        if mask[j]
+    )
+    out, used_s, used_a = [-1] * n, set(), set()
+    for _, i, j in pairs:
+        if i not in used_s and j not in used_a:
+            out[i] = j
+            used_s.add(i)
+            used_a.add(j)
+    return out
+
+
+def test_matcher_against_brute_force_and_deterministic():
+    g = torch.Generator().manual_seed(3)
+    for trial in range(60):
+        b, n, a = (
+            2,
+            int(torch.randint(1, 7, (1,), generator=g)),
+            int(torch.randint(1, 8, (1,), generator=g)),
+        )
+        if trial % 3 == 0:  # integer grids make exact ties
+            pred = torch.randint(0, 3, (b, n, 2), generator=g).float()
+            act = torch.randint(0, 3, (b, a, 2), generator=g).float()
+        else:
+            pred, act = torch.randn(b, n, 2, generator=g), torch.randn(b, a, 2, generator=g)
+        mask = torch.rand(b, a, generator=g) > 0.3
+        got = greedy_match(pred, act, mask)
+        for i in range(b):
+            assert got[i].tolist() == _brute_force(pred[i], act[i], mask[i]), (trial, i)
+        assert torch.equal(greedy_match(pred, act, mask), got)
+
+
+def test_matcher_ties_go_to_lower_indices():
+    pred = torch.tensor([[[0.0, 0.0], [0.0, 0.0]]])
+    act = torch.tensor([[[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0]]])
+    assert greedy_match(pred, act, torch.ones(1, 3, dtype=torch.bool)).tolist() == [[0, 1]]
+    assert greedy_match(pred, act, torch.zeros(1, 3, dtype=torch.bool)).tolist() == [[-1, -1]]
+
+
+def test_topk_uses_the_models_own_scores_in_training_and_inference():
+    model = build_model(cfg_for("ru_sidecar"))
+    b = batch()
+    for mode in (True, False):
+        model.train(mode)
+        torch.manual_seed(0)
+        out = run(model, b)
+        assert torch.equal(out["selected"], out["scores"].topk(5, dim=1).indices)
+        # The sidecar's selection is not what the planner used.
+        assert not torch.equal(out["selected"], b["sidecar"]["selected"].clamp(min=0))
+
+
+def test_gradients_reach_the_encoder_through_the_selected_slots():
+    model = build_model(cfg_for("wp_student")).train()
+    captured = {}
+
+    def keep(_module, _inputs, output):
+        output.retain_grad()
+        captured["o"] = output
+
+    model.slot_decoder.register_forward_hook(keep)
+    out = run(model, batch())
+    out["waypoints"].sum().backward()
+    g = captured["o"].grad.abs().sum(-1)  # [B, N]
+    sel = torch.zeros_like(g, dtype=torch.bool).scatter_(1, out["selected"], True)
+    assert (g[sel] > 0).all() and (g[~sel] == 0).all()
+    enc_grads = [p.grad for p in model.encoder.backbone.parameters() if p.grad is not None]
+    assert enc_grads and any(gr.abs().sum() > 0 for gr in enc_grads)
+
+
+@pytest.mark.parametrize("config_id", ["plain_wp", "wp_student", "ego_status", "const_vel"])
+def test_deployable_models_refuse_sidecar_keys(config_id):
+    model = build_model(cfg_for(config_id))
+    b = batch()
+    with pytest.raises(TypeError):
+        model(**b["inputs"], actors=b["sidecar"]["actors"])
+    with pytest.raises(TypeError):
+        model.predict({**b["inputs"], "actors": b["sidecar"]["actors"]})
+    with pytest.raises(TypeError):
+        model.predict(b["inputs"], actors=b["sidecar"]["actors"])
+
+
+@pytest.mark.parametrize("config_id", ["plain_wp", "wp_student", "ru_sidecar"])
+def test_a_few_steps_drive_the_waypoint_loss_down(config_id):
+    torch.manual_seed(0)
+    cfg = cfg_for(config_id)
+    model = build_model(cfg).train()
+    opt = torch.optim.AdamW(model.parameters(), lr=2e-3)
+    b = batch(b=4)
+    losses = []
+    for _ in range(40):
+        out = run(model, b)
+        terms = compute_losses(out, b, cfg.losses)
+        opt.zero_grad()
+        terms["total"].backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        opt.step()
+        losses.append(float(terms["wp"].detach()))
+    assert losses[-1] < 0.3 * losses[0], losses[::8]
+
+
+def test_config_errors_at_build_time():
+    with pytest.raises(ConfigError, match="plain interface has no λ_obj"):
+        ModelConfig(config_id="x", interface="plain", losses=LossWeights(obj=1.0))
+    with pytest.raises(ConfigError, match="unknown interface"):
+        ModelConfig(interface="nope")
+    with pytest.raises(ConfigError, match="no waypoint loss"):
+        ModelConfig(interface="student", losses=LossWeights(wp=0.0))
+    with pytest.raises(ConfigError, match="timm has no backbone"):
+        build_model(
+            replace(cfg_for("plain_wp"), encoder=replace(SMALL_ENC, backbone="no_such_net"))
+        )
+    with pytest.raises(ConfigError, match="do not exist"):
+        build_model(
+            replace(cfg_for("plain_wp"), encoder=replace(SMALL_ENC, pretrained_path="/nowhere.pth"))
+        )
+
+
+def test_local_pretrained_weights_load(tmp_path):
+    cfg = cfg_for("plain_wp")
+    model = build_model(cfg)
+    path = tmp_path / "backbone.pth"
+    torch.save(model.encoder.backbone.state_dict(), path)
+    other = build_model(replace(cfg, encoder=replace(SMALL_ENC, pretrained_path=str(path))))
+    for (k, v), (_, w) in zip(
+        model.encoder.backbone.state_dict().items(),
+        other.encoder.backbone.state_dict().items(),
+        strict=True,
+    ):
+        assert torch.equal(v, w), k
+
+
+def test_oracle_uses_the_sidecar_selection():
+    model = build_model(cfg_for("oracle_selected")).eval()
+    b = batch()
+    out1 = run(model, b)
+    b2 = batch()
+    # Changing an actor the sidecar did not select leaves the oracle's prediction unchanged.
+    b2["sidecar"]["actors"][0, 6] += 100.0
+    assert torch.allclose(out1["waypoints"], run(model, b2)["waypoints"])
+    b2["sidecar"]["actors"][0, 0] += 100.0
+    assert not torch.allclose(out1["waypoints"], run(model, b2)["waypoints"])
+
+
+def test_horizon_weights_and_teacher_terms():
+    cfg = cfg_for("ru_sidecar_teacher")
+    model = build_model(cfg)
+    b = batch(teacher=True)
+    terms = compute_losses(run(model, b), b, cfg.losses)
+    assert {"wpd", "final"} <= set(terms) and "lat" not in terms
+    expected = sum(getattr(cfg.losses, k) * v for k, v in terms.items() if k != "total")
+    assert torch.isclose(terms["total"], expected)
