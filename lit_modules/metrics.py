@@ -84,3 +84,99 @@ class HorizonL2(Metric):
 
 def horizon_names(horizon: int, step_s: float = 0.5) -> list[str]:
     return [f"l2@{step_s * (h + 1):.1f}s" for h in range(horizon)]
+
+
+def _topk_matched(scores: torch.Tensor, matched: torch.Tensor, k: int) -> torch.Tensor:
+    """``[B, N]`` bool: the top-``k`` slots by score among the matched ones."""
+    masked = scores.masked_fill(matched < 0, float("-inf"))
+    top = masked.topk(min(k, scores.shape[1]), dim=1).indices
+    chosen = torch.zeros_like(matched, dtype=torch.bool).scatter_(1, top, True)
+    return chosen & (matched >= 0)
+
+
+class _SelectorMetric(Metric):
+    full_state_update = False
+    higher_is_better = True
+
+    def __init__(self, k: int, **kwargs):
+        super().__init__(**kwargs)
+        self.k = k
+        self.add_state("hits", torch.tensor(0, dtype=torch.int64), dist_reduce_fx="sum")
+        self.add_state("total", torch.tensor(0, dtype=torch.int64), dist_reduce_fx="sum")
+
+    def _parts(self, scores, matched, relevant):
+        rel = relevant.gather(1, matched.clamp(min=0)) & (matched >= 0)  # slot's actor relevant
+        top = _topk_matched(scores, matched, self.k)
+        return top, rel
+
+    def compute(self) -> torch.Tensor:
+        return (self.hits / self.total).float() if self.total > 0 else torch.tensor(float("nan"))
+
+
+class RecallAtK(_SelectorMetric):
+    """Share of relevant matched slots that the selector ranks in its top K (among matched
+    slots): ``update(scores [B, N], matched [B, N], relevant [B, A])``."""
+
+    def update(self, scores, matched, relevant) -> None:
+        top, rel = self._parts(scores, matched, relevant)
+        self.hits += (top & rel).sum()
+        self.total += rel.sum()
+
+
+class PrecisionAtK(_SelectorMetric):
+    """Share of the selector's top K matched slots whose actor is relevant."""
+
+    def update(self, scores, matched, relevant) -> None:
+        top, rel = self._parts(scores, matched, relevant)
+        self.hits += (top & rel).sum()
+        self.total += top.sum()
+
+
+class _DynMetric(Metric):
+    full_state_update = False
+    higher_is_better = False
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.add_state("sum", torch.tensor(0.0, dtype=torch.float64), dist_reduce_fx="sum")
+        self.add_state("count", torch.tensor(0, dtype=torch.int64), dist_reduce_fx="sum")
+
+    @staticmethod
+    def _pairs(futures, selected, matched, actor_future, actor_future_mask):
+        actor = matched.gather(1, selected)  # [B, K]
+        ok = actor >= 0
+        idx = actor.clamp(min=0)
+        tgt = actor_future.gather(1, idx[..., None, None].expand(-1, -1, *actor_future.shape[2:]))
+        mask = (
+            actor_future_mask.gather(1, idx[..., None].expand(-1, -1, actor_future_mask.shape[2]))
+            & ok[..., None]
+        )
+        err = _l2(futures[..., :2], tgt[..., :2])  # [B, K, T_a]
+        return err, mask
+
+    def compute(self) -> torch.Tensor:
+        return (self.sum / self.count).float() if self.count > 0 else torch.tensor(float("nan"))
+
+
+class DynADE(_DynMetric):
+    """Mean L2 of the selected, matched slots' predicted future positions over their valid
+    steps, averaged over such slots: ``update(futures [B, K, T_a, 6], selected [B, K],
+    matched [B, N], actor_future [B, A, T_a, 6], actor_future_mask [B, A, T_a])``."""
+
+    def update(self, futures, selected, matched, actor_future, actor_future_mask) -> None:
+        err, mask = self._pairs(futures, selected, matched, actor_future, actor_future_mask)
+        n = mask.sum(-1)
+        has = n > 0
+        per = (err * mask).sum(-1)[has] / n[has]
+        self.sum += per.double().sum()
+        self.count += has.sum()
+
+
+class DynFDE(_DynMetric):
+    """L2 at the last actor-future step, over selected, matched slots whose last step is valid."""
+
+    def update(self, futures, selected, matched, actor_future, actor_future_mask) -> None:
+        err, mask = self._pairs(futures, selected, matched, actor_future, actor_future_mask)
+        valid = mask[..., -1]
+        self.sum += err[..., -1][valid].double().sum()
+        self.count += valid.sum()
