@@ -24,13 +24,25 @@ from lit_modules.models import build_model, privileged_inputs
 from lit_modules.presets import PRESETS, render
 
 # Dense bf16 tensor-core peaks (TFLOP/s) by device-name fragment.
-BF16_PEAK_TFLOPS = {"H100": 989.0, "H200": 989.0, "A100": 312.0, "L4": 121.0, "A10": 125.0, "4090": 165.0}
+BF16_PEAK_TFLOPS = {
+    "H100": 989.0,
+    "H200": 989.0,
+    "A100": 312.0,
+    "L4": 121.0,
+    "A10": 125.0,
+    "4090": 165.0,
+}
 
 
 def model_config(config_id: str, preset: str) -> tuple[ModelConfig, dict]:
     r = render(config_id, preset)
     m, d = r["model"], r["data"]
-    enc = EncoderConfig(backbone=m["encoder"]["backbone"], image_size=tuple(d["image_size"]), views=len(d["views"]), history=d["history"])
+    enc = EncoderConfig(
+        backbone=m["encoder"]["backbone"],
+        image_size=tuple(d["image_size"]),
+        views=len(d["views"]),
+        history=d["history"],
+    )
     cfg = ModelConfig(
         config_id=config_id,
         interface=m["interface"],
@@ -49,12 +61,21 @@ def synthetic_batch(cfg: ModelConfig, b: int, device) -> dict:
     mask[:, :20] = True
     batch = {
         "inputs": {
-            "images": torch.randint(0, 255, (b, cfg.encoder.history, cfg.encoder.views, 3, h, w), dtype=torch.uint8, generator=g),
+            "images": torch.randint(
+                0,
+                255,
+                (b, cfg.encoder.history, cfg.encoder.views, 3, h, w),
+                dtype=torch.uint8,
+                generator=g,
+            ),
             "ego": torch.rand(b, 3, generator=g) * 5,
             "command": torch.randint(1, 7, (b,), generator=g),
             "target_point": torch.rand(b, 2, generator=g) * 20,
         },
-        "targets": {"waypoints": torch.rand(b, 6, 2, generator=g) * 10, "waypoint_mask": torch.ones(b, 6, dtype=torch.bool)},
+        "targets": {
+            "waypoints": torch.rand(b, 6, 2, generator=g) * 10,
+            "waypoint_mask": torch.ones(b, 6, dtype=torch.bool),
+        },
         "sidecar": {
             "actors": torch.randn(b, a, 10, generator=g) * 5,
             "actor_class": torch.randint(0, 3, (b, a), generator=g),
@@ -86,13 +107,17 @@ def step_fn(model, cfg, opt, batch, autocast):
     return step
 
 
-def bench(config_id: str, preset: str, steps: int, device: torch.device, batch_size: int | None) -> dict:
+def bench(
+    config_id: str, preset: str, steps: int, device: torch.device, batch_size: int | None
+) -> dict:
     cfg, data = model_config(config_id, preset)
     b = batch_size or data["batch_size"]
     model = build_model(cfg).to(device).train()
     opt = torch.optim.AdamW(model.parameters(), lr=2e-4, weight_decay=1e-4)
     bf16 = device.type == "cuda" and torch.cuda.is_bf16_supported() and preset == "paper"
-    autocast = (lambda: torch.autocast("cuda", dtype=torch.bfloat16)) if bf16 else contextlib.nullcontext
+    autocast = (
+        (lambda: torch.autocast("cuda", dtype=torch.bfloat16)) if bf16 else contextlib.nullcontext
+    )
     batch = synthetic_batch(cfg, b, device)
     step = step_fn(model, cfg, opt, batch, autocast)
     for _ in range(2):
@@ -132,20 +157,30 @@ def bench(config_id: str, preset: str, steps: int, device: torch.device, batch_s
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--preset", default="cpu", choices=["cpu", "paper", "both"])
     p.add_argument("--configs", nargs="+", default=["ru_sidecar", "plain_wp"])
     p.add_argument("--steps", type=int, default=10)
     p.add_argument("--batch-size", type=int)
     args = p.parse_args()
     device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    dev = torch.cuda.get_device_name(0) if device.type == "cuda" else f"cpu, {torch.get_num_threads()} threads"
+    dev = (
+        torch.cuda.get_device_name(0)
+        if device.type == "cuda"
+        else f"cpu, {torch.get_num_threads()} threads"
+    )
     print(f"device: {dev}")
     presets = list(PRESETS) if args.preset == "both" else [args.preset]
     for preset in presets:
         for cid in args.configs:
             r = bench(cid, preset, args.steps, device, args.batch_size)
-            mem = f"peak GPU memory {r['peak_mem_gib']:.2f} GiB" if "peak_mem_gib" in r else f"peak RSS {r['peak_rss_gib']:.2f} GiB"
+            mem = (
+                f"peak GPU memory {r['peak_mem_gib']:.2f} GiB"
+                if "peak_mem_gib" in r
+                else f"peak RSS {r['peak_rss_gib']:.2f} GiB"
+            )
             line = (
                 f"{preset:>5} {cid:<18} batch {r['batch']:>4} {r['precision']:<10} {r['params_m']:6.2f} M params  "
                 f"{r['samples_per_s']:8.1f} samples/s  ({r['step_s'] * 1000:.0f} ms/step)  {mem}"

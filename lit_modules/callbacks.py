@@ -32,5 +32,9 @@ class SubsetValidation(L.Callback):
                 ade.update(out["waypoints"], t["waypoints"], t["waypoint_mask"])
                 fde.update(out["waypoints"], t["waypoints"], t["waypoint_mask"])
         pl_module.train(was_training)
-        pl_module.log("val_subset/ade", ade.compute(), on_step=True, on_epoch=False)
-        pl_module.log("val_subset/fde", fde.compute(), on_step=True, on_epoch=False, prog_bar=True)
+        values = {"val_subset/ade": ade.compute(), "val_subset/fde": fde.compute()}
+        # Straight to the logger at this step (a hook-level self.log would repeat the value).
+        for logger in trainer.loggers:
+            logger.log_metrics({k: float(v) for k, v in values.items()}, step=step)
+        trainer.callback_metrics.update(values)
+        trainer.progress_bar_metrics["val_subset/fde"] = float(values["val_subset/fde"])

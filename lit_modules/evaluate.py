@@ -39,13 +39,25 @@ def records_name(config_id: str, seed: int, split: str) -> str:
 
 def record_schema() -> pa.Schema:
     fields = [
-        ("sample_id", pa.string()), ("route_id", pa.string()), ("town", pa.string()), ("weather", pa.int32()),
-        ("frame", pa.int32()), ("config", pa.string()), ("seed", pa.int32()), ("split", pa.string()),
-        ("ade", pa.float32()), ("fde", pa.float32()),
+        ("sample_id", pa.string()),
+        ("route_id", pa.string()),
+        ("town", pa.string()),
+        ("weather", pa.int32()),
+        ("frame", pa.int32()),
+        ("config", pa.string()),
+        ("seed", pa.int32()),
+        ("split", pa.string()),
+        ("ade", pa.float32()),
+        ("fde", pa.float32()),
         *[(f"l2_h{h + 1}", pa.float32()) for h in range(T)],
-        ("n_valid_actors", pa.int32()), ("vru_present", pa.bool_()), ("high_relevance_present", pa.bool_()),
-        ("n_relevant", pa.int32()), ("n_sidecar_selected", pa.int32()), ("n_sidecar_selected_relevant", pa.int32()),
-        ("pred", pa.list_(pa.float32(), 2 * T)), ("target", pa.list_(pa.float32(), 2 * T)),
+        ("n_valid_actors", pa.int32()),
+        ("vru_present", pa.bool_()),
+        ("high_relevance_present", pa.bool_()),
+        ("n_relevant", pa.int32()),
+        ("n_sidecar_selected", pa.int32()),
+        ("n_sidecar_selected_relevant", pa.int32()),
+        ("pred", pa.list_(pa.float32(), 2 * T)),
+        ("target", pa.list_(pa.float32(), 2 * T)),
     ]
     return pa.schema(fields)
 
@@ -53,22 +65,42 @@ def record_schema() -> pa.Schema:
 def _module_from_config(path: Path) -> tuple[LadderModule, dict]:
     cfg = yaml.safe_load(path.read_text())
     m = dict(cfg["model"])
-    m["encoder"] = {**m.get("encoder", {}), "image_size": tuple(cfg["data"]["image_size"]), "history": cfg["data"]["history"],
-                    "views": len(cfg["data"]["views"])}
+    m["encoder"] = {
+        **m.get("encoder", {}),
+        "image_size": tuple(cfg["data"]["image_size"]),
+        "history": cfg["data"]["history"],
+        "views": len(cfg["data"]["views"]),
+    }
     module = LadderModule(**m)
     if any(p.numel() for p in module.parameters()):
-        raise ConfigError(f"{module.cfg.config_id!r} has parameters: evaluate its trained checkpoint with --ckpt")
-    return module.eval(), {"model_config": module.cfg.to_dict(), "run_config": yaml.safe_dump(cfg), "provenance": {}}
+        raise ConfigError(
+            f"{module.cfg.config_id!r} has parameters: evaluate its trained checkpoint with --ckpt"
+        )
+    return module.eval(), {
+        "model_config": module.cfg.to_dict(),
+        "run_config": yaml.safe_dump(cfg),
+        "provenance": {},
+    }
 
 
 @torch.no_grad()
 def evaluate(
-    ckpt: Path | None, split: str, out_dir: Path, config: Path | None = None, data_root: str | None = None,
-    batch_size: int = 64, force: bool = False, device: str = "cpu",
+    ckpt: Path | None,
+    split: str,
+    out_dir: Path,
+    config: Path | None = None,
+    data_root: str | None = None,
+    batch_size: int = 64,
+    force: bool = False,
+    device: str = "cpu",
 ) -> Path:
     module, entry = load_module(ckpt, device) if ckpt else _module_from_config(config)
     cfg = module.cfg
-    run_cfg = yaml.safe_load(entry["run_config"]) if isinstance(entry.get("run_config"), str) else (entry.get("run_config") or {})
+    run_cfg = (
+        yaml.safe_load(entry["run_config"])
+        if isinstance(entry.get("run_config"), str)
+        else (entry.get("run_config") or {})
+    )
     seed = int(run_cfg.get("seed_everything", 0))
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / records_name(cfg.config_id, seed, split)
@@ -80,10 +112,19 @@ def evaluate(
     dm = datamodule_from_run(run_cfg, root=data_root, eval_batch_size=batch_size)
     dm.setup("test")
     rows: dict[str, list] = {f.name: [] for f in record_schema()}
-    diag = {"recall@3": RecallAtK(3), "recall@5": RecallAtK(5), "precision@3": PrecisionAtK(3),
-            "precision@5": PrecisionAtK(5), "dyn_ade": DynADE(), "dyn_fde": DynFDE()}
+    diag = {
+        "recall@3": RecallAtK(3),
+        "recall@5": RecallAtK(5),
+        "precision@3": PrecisionAtK(3),
+        "precision@5": PrecisionAtK(5),
+        "dyn_ade": DynADE(),
+        "dyn_fde": DynFDE(),
+    }
     for batch in dm.split_dataloader(split):
-        batch = {g: ({k: v.to(device) for k, v in d.items()} if g != "meta" else d) for g, d in batch.items()}
+        batch = {
+            g: ({k: v.to(device) for k, v in d.items()} if g != "meta" else d)
+            for g, d in batch.items()
+        }
         out = module(batch)
         pred = out["waypoints"].float()
         tgt, mask = batch["targets"]["waypoints"], batch["targets"]["waypoint_mask"]
@@ -111,7 +152,9 @@ def evaluate(
             rows[f"l2_h{h + 1}"] += e[:, h].tolist()
         rows["n_valid_actors"] += valid.sum(1).tolist()
         rows["vru_present"] += vru.any(1).tolist()
-        rows["high_relevance_present"] += ((sc["relevance"] >= HIGH_RELEVANCE) & valid).any(1).tolist()
+        rows["high_relevance_present"] += (
+            ((sc["relevance"] >= HIGH_RELEVANCE) & valid).any(1).tolist()
+        )
         rows["n_relevant"] += (sc["relevant"] & valid).sum(1).tolist()
         rows["n_sidecar_selected"] += (sel >= 0).sum(1).tolist()
         rows["n_sidecar_selected_relevant"] += sel_rel.sum(1).tolist()
@@ -121,13 +164,21 @@ def evaluate(
             matched = greedy_match(out["slots"]["centre"], sc["actors"][..., :2], valid)
             for name, metric in diag.items():
                 if name.startswith("dyn"):
-                    metric.update(out["futures"], out["selected"], matched, sc["actor_future"], sc["actor_future_mask"])
+                    metric.update(
+                        out["futures"],
+                        out["selected"],
+                        matched,
+                        sc["actor_future"],
+                        sc["actor_future_mask"],
+                    )
                 else:
                     metric.update(out["scores"], matched, sc["relevant"])
     table = pa.table(rows, schema=record_schema())
     meta = {
         "model_config": json.dumps(cfg.to_dict()),
-        "run_config": entry.get("run_config") if isinstance(entry.get("run_config"), str) else json.dumps(run_cfg),
+        "run_config": entry.get("run_config")
+        if isinstance(entry.get("run_config"), str)
+        else json.dumps(run_cfg),
         "train_provenance": json.dumps(entry.get("provenance", {})),
         "eval_provenance": json.dumps(provenance()),
         "checkpoint": str(ckpt) if ckpt else "",
@@ -141,7 +192,9 @@ def evaluate(
         values = {k: float(m.compute()) for k, m in diag.items()}
         dtarget = target.with_name(target.name.replace(".parquet", ".diagnostics.json"))
         dtmp = dtarget.with_name(f".{dtarget.name}.tmp")
-        dtmp.write_text(json.dumps({"config": cfg.config_id, "seed": seed, "split": split, **values}, indent=2))
+        dtmp.write_text(
+            json.dumps({"config": cfg.config_id, "seed": seed, "split": split, **values}, indent=2)
+        )
         dtmp.replace(dtarget)
     return target
 
@@ -159,7 +212,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--force", action="store_true", help="replace existing test records")
     args = p.parse_args(argv)
     try:
-        path = evaluate(args.ckpt, args.split, args.out, args.config, args.data_root, args.batch_size, args.force, args.device)
+        path = evaluate(
+            args.ckpt,
+            args.split,
+            args.out,
+            args.config,
+            args.data_root,
+            args.batch_size,
+            args.force,
+            args.device,
+        )
     except (ConfigError, DataError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

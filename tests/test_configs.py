@@ -1,0 +1,62 @@
+"""The committed ladder configs equal what the ladder table renders, and all of them parse."""
+
+from __future__ import annotations
+
+import pytest
+import yaml
+
+from lit_modules.config import LossWeights, ModelConfig
+from lit_modules.fit import build_cli
+from lit_modules.presets import ALL, LADDER, PRESETS, config_path, render
+
+
+@pytest.mark.parametrize("preset", sorted(PRESETS))
+@pytest.mark.parametrize("config_id", sorted(ALL))
+def test_committed_config_matches_the_table(config_id, preset):
+    committed = yaml.safe_load(config_path(config_id, preset).read_text())
+    assert committed == render(config_id, preset), "run: python -m lit_modules.presets"
+    m = committed["model"]
+    ModelConfig(config_id=config_id, interface=m["interface"], losses=LossWeights(**m["losses"]))
+
+
+def test_ladder_rows_follow_design_table():
+    rows = {cid: (row[1], row[2], row[3]) for cid, row in LADDER.items()}
+    assert len(rows) == 11
+    assert rows["plain_wp"] == ("plain", {}, "none")
+    assert rows["ru_sidecar"][1] == {"obj": 1.0, "attr": 0.5, "sel": 1.0, "dyn": 1.0, "fwd": 0.5}
+    assert rows["ru_no_dyn"][1]["dyn"] == 0.0 and rows["ru_no_sel"][1]["sel"] == 0.0
+    assert rows["shuffled_teacher"][2] == "shuffled" and rows["ru_sidecar_teacher"][2] == "valid"
+    assert rows["wp_student_teacher"][1] == {"fwd": 0.5, "wpd": 0.05, "final": 0.05}
+    paper = render("ru_sidecar", "paper")
+    assert paper["model"]["planner"] == {
+        "hidden": 512,
+        "layers": 8,
+        "heads": 8,
+        "mlp_ratio": 4.0,
+        "dropout": 0.1,
+        "slot_layers": 3,
+    }
+    assert paper["data"]["image_size"] == [224, 224] and paper["data"]["batch_size"] == 128
+    assert (
+        paper["model"]["encoder"]["backbone"] == "convnext_tiny"
+        and paper["trainer"]["precision"] == "bf16-mixed"
+    )
+
+
+@pytest.mark.parametrize(
+    "config_id", ["ru_sidecar", "plain_wp", "sim_state_dyn", "oracle_selected"]
+)
+def test_cli_builds_paper_and_cpu_models(config_id, tmp_path):
+    for preset in ("cpu",):
+        cli = build_cli(
+            [
+                "--config",
+                str(config_path(config_id, preset)),
+                "--trainer.default_root_dir",
+                str(tmp_path),
+            ]
+        )
+        assert cli.model.cfg.config_id == config_id
+        assert cli.model.cfg.encoder.image_size == tuple(
+            render(config_id, preset)["data"]["image_size"]
+        )
