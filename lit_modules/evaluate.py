@@ -26,11 +26,20 @@ from lit_modules.checkpoint import load_module
 from lit_modules.config import ConfigError
 from lit_modules.export_teacher import datamodule_from_run
 from lit_modules.matching import greedy_match
-from lit_modules.metrics import DynADE, DynFDE, PrecisionAtK, RecallAtK
+from lit_modules.metrics import (
+    DynADE,
+    DynFDE,
+    PrecisionAtK,
+    RecallAtK,
+    dynamics_errors,
+    selector_counts,
+)
 from lit_modules.module import LadderModule
 from lit_modules.provenance import provenance
 
 PEDESTRIAN, CYCLIST = 1, 2
+DIAG_COUNTS = ("sel_relevant", "sel_hits@3", "sel_top@3", "sel_hits@5", "sel_top@5")
+DYN_COLUMNS = ("dyn_ade_sum", "dyn_ade_n", "dyn_fde_sum", "dyn_fde_n")
 
 
 def records_name(config_id: str, seed: int, split: str) -> str:
@@ -58,6 +67,12 @@ def record_schema() -> pa.Schema:
         ("n_sidecar_selected_relevant", pa.int32()),
         ("pred", pa.list_(pa.float32(), 2 * T)),
         ("target", pa.list_(pa.float32(), 2 * T)),
+        # Learned actor diagnostics of student-interface models (null for the others).
+        *[(name, pa.int32()) for name in DIAG_COUNTS],
+        ("dyn_ade_sum", pa.float32()),
+        ("dyn_ade_n", pa.int32()),
+        ("dyn_fde_sum", pa.float32()),
+        ("dyn_fde_n", pa.int32()),
     ]
     return pa.schema(fields)
 
@@ -173,6 +188,22 @@ def evaluate(
                     )
                 else:
                     metric.update(out["scores"], matched, sc["relevant"])
+            h3, t3, rel = selector_counts(out["scores"], matched, sc["relevant"], 3)
+            h5, t5, _ = selector_counts(out["scores"], matched, sc["relevant"], 5)
+            for name, v in zip(DIAG_COUNTS, (rel, h3, t3, h5, t5), strict=True):
+                rows[name] += v.tolist()
+            dyn = dynamics_errors(
+                out["futures"],
+                out["selected"],
+                matched,
+                sc["actor_future"],
+                sc["actor_future_mask"],
+            )
+            for name, v in zip(DYN_COLUMNS, dyn, strict=True):
+                rows[name] += v.tolist()
+        else:
+            for name in (*DIAG_COUNTS, *DYN_COLUMNS):
+                rows[name] += [None] * b
     table = pa.table(rows, schema=record_schema())
     meta = {
         "model_config": json.dumps(cfg.to_dict()),

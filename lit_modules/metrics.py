@@ -94,6 +94,36 @@ def _topk_matched(scores: torch.Tensor, matched: torch.Tensor, k: int) -> torch.
     return chosen & (matched >= 0)
 
 
+def selector_counts(
+    scores, matched, relevant, k: int
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Per sample: relevant matched slots in the top ``k`` (hits), top-``k`` matched slots,
+    and relevant matched slots. ``scores [B, N]``, ``matched [B, N]``, ``relevant [B, A]``."""
+    rel = relevant.gather(1, matched.clamp(min=0)) & (matched >= 0)
+    top = _topk_matched(scores, matched, k)
+    return (top & rel).sum(1), top.sum(1), rel.sum(1)
+
+
+def dynamics_errors(futures, selected, matched, actor_future, actor_future_mask):
+    """Per sample: the summed per-slot mean L2 over valid steps and its slot count (Dyn-ADE),
+    the summed final-step L2 and its count (Dyn-FDE), over selected slots matched to an actor."""
+    actor = matched.gather(1, selected)
+    ok = actor >= 0
+    idx = actor.clamp(min=0)
+    tgt = actor_future.gather(1, idx[..., None, None].expand(-1, -1, *actor_future.shape[2:]))
+    mask = (
+        actor_future_mask.gather(1, idx[..., None].expand(-1, -1, actor_future_mask.shape[2]))
+        & ok[..., None]
+    )
+    err = _l2(futures[..., :2], tgt[..., :2])  # [B, K, T_a]
+    n = mask.sum(-1)
+    per_slot = torch.where(
+        n > 0, (err * mask).sum(-1) / n.clamp(min=1), torch.zeros_like(err[..., 0])
+    )
+    last = mask[..., -1]
+    return per_slot.sum(1), (n > 0).sum(1), (err[..., -1] * last).sum(1), last.sum(1)
+
+
 class _SelectorMetric(Metric):
     full_state_update = False
     higher_is_better = True
@@ -104,11 +134,6 @@ class _SelectorMetric(Metric):
         self.add_state("hits", torch.tensor(0, dtype=torch.int64), dist_reduce_fx="sum")
         self.add_state("total", torch.tensor(0, dtype=torch.int64), dist_reduce_fx="sum")
 
-    def _parts(self, scores, matched, relevant):
-        rel = relevant.gather(1, matched.clamp(min=0)) & (matched >= 0)  # slot's actor relevant
-        top = _topk_matched(scores, matched, self.k)
-        return top, rel
-
     def compute(self) -> torch.Tensor:
         return (self.hits / self.total).float() if self.total > 0 else torch.tensor(float("nan"))
 
@@ -118,8 +143,8 @@ class RecallAtK(_SelectorMetric):
     slots): ``update(scores [B, N], matched [B, N], relevant [B, A])``."""
 
     def update(self, scores, matched, relevant) -> None:
-        top, rel = self._parts(scores, matched, relevant)
-        self.hits += (top & rel).sum()
+        hits, _, rel = selector_counts(scores, matched, relevant, self.k)
+        self.hits += hits.sum()
         self.total += rel.sum()
 
 
@@ -127,8 +152,8 @@ class PrecisionAtK(_SelectorMetric):
     """Share of the selector's top K matched slots whose actor is relevant."""
 
     def update(self, scores, matched, relevant) -> None:
-        top, rel = self._parts(scores, matched, relevant)
-        self.hits += (top & rel).sum()
+        hits, top, _ = selector_counts(scores, matched, relevant, self.k)
+        self.hits += hits.sum()
         self.total += top.sum()
 
 
@@ -141,19 +166,6 @@ class _DynMetric(Metric):
         self.add_state("sum", torch.tensor(0.0, dtype=torch.float64), dist_reduce_fx="sum")
         self.add_state("count", torch.tensor(0, dtype=torch.int64), dist_reduce_fx="sum")
 
-    @staticmethod
-    def _pairs(futures, selected, matched, actor_future, actor_future_mask):
-        actor = matched.gather(1, selected)  # [B, K]
-        ok = actor >= 0
-        idx = actor.clamp(min=0)
-        tgt = actor_future.gather(1, idx[..., None, None].expand(-1, -1, *actor_future.shape[2:]))
-        mask = (
-            actor_future_mask.gather(1, idx[..., None].expand(-1, -1, actor_future_mask.shape[2]))
-            & ok[..., None]
-        )
-        err = _l2(futures[..., :2], tgt[..., :2])  # [B, K, T_a]
-        return err, mask
-
     def compute(self) -> torch.Tensor:
         return (self.sum / self.count).float() if self.count > 0 else torch.tensor(float("nan"))
 
@@ -164,19 +176,15 @@ class DynADE(_DynMetric):
     matched [B, N], actor_future [B, A, T_a, 6], actor_future_mask [B, A, T_a])``."""
 
     def update(self, futures, selected, matched, actor_future, actor_future_mask) -> None:
-        err, mask = self._pairs(futures, selected, matched, actor_future, actor_future_mask)
-        n = mask.sum(-1)
-        has = n > 0
-        per = (err * mask).sum(-1)[has] / n[has]
-        self.sum += per.double().sum()
-        self.count += has.sum()
+        s, n, _, _ = dynamics_errors(futures, selected, matched, actor_future, actor_future_mask)
+        self.sum += s.double().sum()
+        self.count += n.sum()
 
 
 class DynFDE(_DynMetric):
     """L2 at the last actor-future step, over selected, matched slots whose last step is valid."""
 
     def update(self, futures, selected, matched, actor_future, actor_future_mask) -> None:
-        err, mask = self._pairs(futures, selected, matched, actor_future, actor_future_mask)
-        valid = mask[..., -1]
-        self.sum += err[..., -1][valid].double().sum()
-        self.count += valid.sum()
+        _, _, s, n = dynamics_errors(futures, selected, matched, actor_future, actor_future_mask)
+        self.sum += s.double().sum()
+        self.count += n.sum()

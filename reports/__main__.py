@@ -1,0 +1,43 @@
+"""``python -m reports analyze --records DIR --out results.json`` and
+``python -m reports build --results results.json --records DIR --out DIR``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from reports.analysis import RecordsError, analyze, write_results
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m reports", description=__doc__)
+    sub = p.add_subparsers(dest="cmd", required=True)
+    a = sub.add_parser("analyze", help="compute results.json from per-sample records")
+    a.add_argument("--records", type=Path, required=True)
+    a.add_argument("--out", type=Path, required=True)
+    a.add_argument("--split", default="test")
+    b = sub.add_parser("build", help="render the HTML report")
+    b.add_argument("--results", type=Path, required=True)
+    b.add_argument("--records", type=Path, required=True)
+    b.add_argument("--out", type=Path, required=True)
+    b.add_argument("--gallery", type=int, default=6, help="best, worst and random samples each")
+    args = p.parse_args(argv)
+    try:
+        if args.cmd == "analyze":
+            results = analyze(args.records, args.split)
+            write_results(results, args.out)
+            print(f"wrote {args.out} ({len(results['main'])} configurations)")
+            return 0
+        from reports.build import build_report
+
+        index = build_report(args.results, args.records, args.out, gallery=args.gallery)
+        print(f"wrote {index}")
+        return 0
+    except RecordsError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,220 @@
+"""The analysis on small synthetic record files with hand-computed answers."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from lit_modules.evaluate import record_schema, records_name
+from reports.analysis import RecordsError, analyze, bootstrap_ci, write_results
+
+SAMPLES = ["r1/0010", "r1/0015", "r2/0010"]
+ROUTES = ["r1", "r1", "r2"]
+N_ACTORS = [2, 5, 0]
+VRU = [True, False, False]
+HIGH = [False, True, False]
+
+
+def write(
+    dirpath, config, seed, fde, split="test", samples=SAMPLES, routes=ROUTES, name=None, diag=None
+):
+    n = len(samples)
+    rows = {f.name: [None] * n for f in record_schema()}
+    rows.update(
+        sample_id=list(samples),
+        route_id=list(routes),
+        town=["town01"] * n,
+        weather=[0] * n,
+        frame=[10] * n,
+        config=[config] * n,
+        seed=[seed] * n,
+        split=[split] * n,
+        fde=list(fde),
+        ade=[f / 2 for f in fde],
+        n_valid_actors=N_ACTORS[:n],
+        vru_present=VRU[:n],
+        high_relevance_present=HIGH[:n],
+        n_relevant=[2, 1, 0][:n],
+        n_sidecar_selected=[2, 5, 0][:n],
+        n_sidecar_selected_relevant=[2, 0, 0][:n],
+        pred=[[0.0] * 12] * n,
+        target=[[0.0] * 12] * n,
+    )
+    for h in range(1, 7):
+        rows[f"l2_h{h}"] = [f * h / 6 for f in fde]
+    if diag:
+        rows.update(diag)
+    table = pa.table(rows, schema=record_schema())
+    pq.write_table(table, dirpath / (name or records_name(config, seed, split)))
+
+
+@pytest.fixture()
+def records(tmp_path):
+    write(tmp_path, "plain_wp", 0, [2, 4, 3])
+    write(tmp_path, "plain_wp", 1, [2, 2, 2])
+    write(
+        tmp_path,
+        "ru_sidecar",
+        0,
+        [1, 2, 3],
+        diag={
+            "sel_relevant": [2, 1, 0],
+            "sel_hits@3": [1, 1, 0],
+            "sel_top@3": [3, 2, 0],
+            "sel_hits@5": [2, 1, 0],
+            "sel_top@5": [4, 2, 0],
+            "dyn_ade_sum": [2.0, 1.0, 0.0],
+            "dyn_ade_n": [2, 1, 0],
+            "dyn_fde_sum": [4.0, 0.0, 0.0],
+            "dyn_fde_n": [2, 0, 0],
+        },
+    )
+    write(
+        tmp_path,
+        "ru_sidecar",
+        1,
+        [1, 1, 3],
+        diag={
+            "sel_relevant": [2, 1, 0],
+            "sel_hits@3": [2, 1, 0],
+            "sel_top@3": [3, 2, 0],
+            "sel_hits@5": [2, 1, 0],
+            "sel_top@5": [4, 2, 0],
+            "dyn_ade_sum": [2.0, 1.0, 0.0],
+            "dyn_ade_n": [2, 1, 0],
+            "dyn_fde_sum": [2.0, 0.0, 0.0],
+            "dyn_fde_n": [2, 0, 0],
+        },
+    )
+    write(tmp_path, "wp_student", 0, [2, 3, 3])
+    write(tmp_path, "wp_student", 1, [2, 2, 3])
+    write(tmp_path, "plain_wp", 0, [9, 9, 9], split="val")  # other splits are ignored
+    return tmp_path
+
+
+def test_main_table_by_hand(records):
+    res = analyze(records)
+    main = {r["config"]: r for r in res["main"]}
+    assert [r["config"] for r in res["main"]] == ["plain_wp", "wp_student", "ru_sidecar"]
+    p, ru = main["plain_wp"], main["ru_sidecar"]
+    assert p["seeds"] == [0, 1]
+    assert p["fde_mean"] == pytest.approx(2.5) and p["fde_std"] == pytest.approx(np.sqrt(0.5))
+    assert p["ade_mean"] == pytest.approx(1.25) and p["rel_fde_reduction"] is None
+    assert ru["fde_mean"] == pytest.approx((2 + 5 / 3) / 2)
+    # Seed-wise reductions against the same-seed baseline, then averaged: (1/3 + 1/6) / 2.
+    assert ru["rel_fde_reduction"] == pytest.approx(0.25)
+    # Route-weighted differs from sample-weighted where routes have unequal sample counts.
+    assert ru["fde_route_weighted_mean"] == pytest.approx((2.25 + 2.0) / 2)
+    assert p["fde_route_weighted_mean"] == pytest.approx(p["fde_mean"])
+
+
+def test_route_paired_by_hand(records):
+    res = analyze(records)
+    rp = {r["config"]: r for r in res["route_paired"]}["ru_sidecar"]
+    # Seed 0: r1 3 - 1.5 = 1.5, r2 0; seed 1: r1 1, r2 -1; averaged: r1 1.25, r2 -0.5.
+    assert rp["mean_delta"] == pytest.approx(0.375) and rp["median_delta"] == pytest.approx(0.375)
+    assert rp["wins"] == 1 and rp["routes"] == 2 and rp["win_rate"] == pytest.approx(0.5)
+    rng = np.random.default_rng(0)
+    d = np.array([1.25, -0.5])
+    means = d[rng.integers(0, 2, size=(10_000, 2))].mean(axis=1)
+    assert rp["ci_low"] == pytest.approx(np.percentile(means, 2.5)) and rp[
+        "ci_high"
+    ] == pytest.approx(np.percentile(means, 97.5))
+    vc = {r["config"]: r for r in res["route_paired_vs_control"]}["ru_sidecar"]
+    # Control minus RU per route: seed 0 r1 2.5-1.5 = 1, r2 0; seed 1 r1 1, r2 0.
+    assert (
+        vc["baseline"] == "wp_student"
+        and vc["mean_delta"] == pytest.approx(0.5)
+        and vc["wins"] == 1
+    )
+
+
+def test_bootstrap_matches_direct_computation():
+    values = np.random.default_rng(5).normal(size=57)
+    lo, hi = bootstrap_ci(values, resamples=3000, seed=11)
+    rng = np.random.default_rng(11)
+    means = values[rng.integers(0, 57, size=(3000, 57))].mean(axis=1)
+    assert (lo, hi) == pytest.approx((np.percentile(means, 2.5), np.percentile(means, 97.5)))
+
+
+def test_slices_horizons_diagnostics_generator(records, tmp_path):
+    res = analyze(records)
+    sl = {s["slice"]: s for s in res["slices"]}
+    assert (
+        sl["all"]["samples"] == 3
+        and sl["1-3 valid actors"]["samples"] == 1
+        and sl[">=4 valid actors"]["samples"] == 1
+    )
+    assert sl["VRU present"]["samples"] == 1 and sl["high relevance present"]["samples"] == 1
+    # >=4 actors is sample r1/0015: RU (2 + 1)/2 = 1.5, control (3 + 2)/2 = 2.5.
+    assert sl[">=4 valid actors"]["fde"]["ru_sidecar"] == pytest.approx(1.5)
+    assert sl[">=4 valid actors"]["reduction_vs_control"] == pytest.approx(0.4)
+    assert sl["VRU present"]["reduction_vs_baseline"] == pytest.approx((2.0 - 1.0) / 2.0)
+    assert res["horizon_l2"]["plain_wp"][-1] == pytest.approx(2.5) and res["horizon_l2"][
+        "plain_wp"
+    ][2] == pytest.approx(1.25)
+    d = res["actor_diagnostics"]["ru_sidecar"]
+    assert d["recall@3"] == pytest.approx((2 / 3 + 1.0) / 2) and d["precision@5"] == pytest.approx(
+        0.5
+    )
+    assert d["dyn_ade"] == pytest.approx(1.0) and d["dyn_fde"] == pytest.approx((2.0 + 1.0) / 2)
+    assert "plain_wp" not in res["actor_diagnostics"]
+    assert res["generator"] == {
+        "coverage@5": pytest.approx(2 / 3),
+        "precision@5": pytest.approx(2 / 7),
+    }
+    assert res["splits"]["test"] == {"routes": 2, "samples": 3}
+    out = tmp_path / "out" / "results.json"
+    write_results(res, out)
+    loaded = json.loads(out.read_text())
+    assert set(loaded) >= {
+        "main",
+        "route_paired",
+        "route_paired_vs_control",
+        "slices",
+        "horizon_l2",
+        "actor_diagnostics",
+        "generator",
+        "splits",
+    }
+
+
+def test_sample_order_does_not_matter(records):
+    write(records, "wp_student", 1, [3, 2, 2], samples=SAMPLES[::-1], routes=ROUTES[::-1])
+    res = analyze(records)
+    assert {r["config"]: r for r in res["main"]}["wp_student"]["fde_mean"] == pytest.approx(
+        (8 / 3 + 7 / 3) / 2
+    )
+
+
+def test_bad_records_are_named(records, tmp_path):
+    write(records, "ru_no_dyn", 0, [1, 1], samples=SAMPLES[:2], routes=ROUTES[:2])
+    write(records, "ru_no_dyn", 1, [1, 1], samples=SAMPLES[:2], routes=ROUTES[:2])
+    with pytest.raises(RecordsError, match=r"ru_no_dyn seed .* covers other samples"):
+        analyze(records)
+    for p in records.glob("ru_no_dyn*"):
+        p.unlink()
+    write(records, "ru_no_sel", 0, [1, 1, 1])
+    with pytest.raises(RecordsError, match=r"ru_no_sel lacks seeds \[1\]"):
+        analyze(records)
+    (records / records_name("ru_no_sel", 0, "test")).unlink()
+    write(records, "ru_sidecar", 0, [1, 1, 1], name="again.parquet")
+    with pytest.raises(RecordsError, match="evaluated on test twice"):
+        analyze(records)
+    (records / "again.parquet").unlink()
+    write(records, "wp_student", 0, [1, 1, 1], samples=["a", "a", "b"], routes=["r1", "r1", "r2"])
+    with pytest.raises(RecordsError, match="more than once"):
+        analyze(records)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(RecordsError, match="no record files"):
+        analyze(empty)
+    only = tmp_path / "only"
+    only.mkdir()
+    write(only, "ru_sidecar", 0, [1, 1, 1])
+    with pytest.raises(RecordsError, match="baseline"):
+        analyze(only)

@@ -1,0 +1,148 @@
+"""The ladder runner end to end on a small dataset: order, test-once evaluation, resume,
+analysis; then per-sample records and the evaluate CLI's rules."""
+
+from __future__ import annotations
+
+import json
+
+import pyarrow.parquet as pq
+import pytest
+
+from lit_modules import evaluate
+from lit_modules.ladder import DONE, main
+from lit_modules.presets import config_path
+from tests.lmdrive_fixture import labelled_dataset
+from tests.test_fit import SMALL
+
+FIT = [
+    *SMALL,
+    "--trainer.max_steps",
+    "3",
+    "--trainer.val_check_interval",
+    "3",
+    "--run.subset_val_every_n_steps",
+    "0",
+]
+CONFIGS = ["plain_wp", "ru_sidecar", "shuffled_teacher", "const_vel"]
+
+
+@pytest.fixture(scope="module")
+def ladder(tmp_path_factory):
+    root = labelled_dataset(tmp_path_factory.mktemp("ladderdata"), n=10)
+    out = tmp_path_factory.mktemp("ladder")
+    rc = main(
+        [
+            "--configs",
+            *CONFIGS,
+            "--seeds",
+            "0",
+            "1",
+            "--data",
+            str(root),
+            "--out",
+            str(out),
+            "--",
+            *FIT,
+        ]
+    )
+    return root, out, rc
+
+
+def test_ladder_runs_everything_once_and_analyses(ladder, capsys):
+    root, out, rc = ladder
+    assert rc == 0
+    assert (out / "teacher.parquet").exists() and (
+        out / "runs" / "sim_state" / "seed0" / DONE
+    ).exists()
+    names = sorted(p.name for p in (out / "records").glob("*.parquet"))
+    assert names == sorted(f"{c}_seed{s}_test.parquet" for c in CONFIGS for s in (0, 1))
+    res = json.loads((out / "results.json").read_text())
+    assert [r["config"] for r in res["main"]] == [
+        "plain_wp",
+        "shuffled_teacher",
+        "ru_sidecar",
+        "const_vel",
+    ]
+    assert res["route_paired"] and res["slices"][0]["slice"] == "all"
+    assert "ru_sidecar" in res["actor_diagnostics"] and res["generator"]["coverage@5"] is not None
+    assert set(res["splits"]) == {"train", "val", "test"}
+    # The teacher-aligned row trained on the export.
+    log = (out / "runs" / "shuffled_teacher" / "seed1" / "fit.log").read_text()
+    assert "error" not in log.lower()
+
+    # Rerunning skips finished runs and evaluations; a run killed half-way resumes.
+    records_before = {p.name: p.stat().st_mtime_ns for p in (out / "records").glob("*.parquet")}
+    (out / "runs" / "plain_wp" / "seed1" / DONE).unlink()
+    capsys.readouterr()
+    assert (
+        main(
+            [
+                "--configs",
+                *CONFIGS,
+                "--seeds",
+                "0",
+                "1",
+                "--data",
+                str(root),
+                "--out",
+                str(out),
+                "--",
+                *FIT,
+            ]
+        )
+        == 0
+    )
+    assert "resuming from" in (out / "runs" / "plain_wp" / "seed1" / "fit.log").read_text()
+    assert {
+        p.name: p.stat().st_mtime_ns for p in (out / "records").glob("*.parquet")
+    } == records_before
+    table = capsys.readouterr().out
+    assert "done val" in table and "seed 0" in table
+
+
+def test_records_schema_and_test_once(ladder, tmp_path, capsys):
+    root, out, _ = ladder
+    path = out / "records" / "ru_sidecar_seed0_test.parquet"
+    t = pq.read_table(path)
+    cols = set(t.column_names)
+    assert {
+        "sample_id",
+        "route_id",
+        "town",
+        "weather",
+        "frame",
+        "config",
+        "seed",
+        "split",
+        "ade",
+        "fde",
+        "n_valid_actors",
+        "vru_present",
+        "high_relevance_present",
+        "pred",
+        "target",
+    } <= cols
+    assert {f"l2_h{h}" for h in range(1, 7)} <= cols
+    assert t.column("sel_relevant").null_count == 0
+    plain = pq.read_table(out / "records" / "plain_wp_seed0_test.parquet")
+    assert plain.column("sel_relevant").null_count == plain.num_rows
+    meta = {k.decode(): v.decode() for k, v in t.schema.metadata.items()}
+    assert (
+        json.loads(meta["model_config"])["config_id"] == "ru_sidecar"
+        and "git_revision" in meta["train_provenance"]
+    )
+    diag = json.loads(path.with_name("ru_sidecar_seed0_test.diagnostics.json").read_text())
+    assert set(diag) >= {"recall@3", "recall@5", "precision@3", "precision@5", "dyn_ade", "dyn_fde"}
+    # The test split is evaluated once: a second evaluation is refused unless forced.
+    ckpt = out / "runs" / "ru_sidecar" / "seed0" / "checkpoints" / "best.ckpt"
+    assert (
+        evaluate.main(["--ckpt", str(ckpt), "--split", "test", "--out", str(out / "records")]) == 2
+    )
+    assert "already evaluated" in capsys.readouterr().err
+    assert evaluate.main(["--ckpt", str(ckpt), "--split", "val", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "ru_sidecar_seed0_val.parquet").exists()
+    cfg = config_path("plain_wp", "cpu")
+    assert (
+        evaluate.main(["--config", str(cfg), "--out", str(tmp_path), "--data-root", str(root)]) == 2
+    )
+    assert "has parameters" in capsys.readouterr().err
