@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from lit_modules.presets import ALL
@@ -62,8 +64,8 @@ class RecordSet:
     config: str
     seed: int
     path: Path
-    sample_id: np.ndarray
-    route_id: np.ndarray
+    sample_id: pa.Array
+    route_id: pa.Array
     ade: np.ndarray
     fde: np.ndarray
     l2: np.ndarray  # [n, T]
@@ -89,8 +91,8 @@ def _read(path: Path, split: str) -> RecordSet | None:
         )
     if splits.pop() != split:
         return None
-    sid = np.asarray(t.column("sample_id").to_pylist(), dtype=object)
-    if len(np.unique(sid)) != len(sid):
+    sid = t.column("sample_id").combine_chunks()
+    if pc.count_distinct(sid).as_py() != len(sid):
         raise RecordsError(f"{path}: some samples appear more than once (evaluated twice?)")
     meta = {k.decode(): v.decode() for k, v in (pf.schema_arrow.metadata or {}).items()}
     extra = {
@@ -103,10 +105,10 @@ def _read(path: Path, split: str) -> RecordSet | None:
         seed=int(seeds.pop()),
         path=path,
         sample_id=sid,
-        route_id=np.asarray(t.column("route_id").to_pylist(), dtype=object),
-        ade=extra.pop("ade").astype(np.float64),
-        fde=extra.pop("fde").astype(np.float64),
-        l2=np.stack([extra.pop(c).astype(np.float64) for c in horizon], axis=1),
+        route_id=t.column("route_id").combine_chunks(),
+        ade=extra.pop("ade").astype(np.float32),
+        fde=extra.pop("fde").astype(np.float32),
+        l2=np.stack([extra.pop(c).astype(np.float32) for c in horizon], axis=1),
         columns=extra,
         metadata=meta,
     )
@@ -145,18 +147,21 @@ def _align(sets: dict[tuple[str, int], RecordSet]) -> None:
     for rs in sets.values():
         if rs is ref:
             continue
-        if len(rs.sample_id) == len(ref.sample_id) and np.array_equal(rs.sample_id, ref.sample_id):
+        if len(rs.sample_id) == len(ref.sample_id) and rs.sample_id.equals(ref.sample_id):
             continue
-        a, b = set(ref.sample_id), set(rs.sample_id)
+        a, b = set(ref.sample_id.to_pylist()), set(rs.sample_id.to_pylist())
         if a != b:
             raise RecordsError(
                 f"{rs.config} seed {rs.seed} ({rs.path.name}) covers other samples than {ref.config} seed {ref.seed}: "
                 f"{len(b - a)} only in the first, {len(a - b)} only in the second; paired comparisons need the same "
                 "samples (same dataset, split and sample interval)"
             )
-        order = {s: i for i, s in enumerate(rs.sample_id)}
-        idx = np.array([order[s] for s in ref.sample_id])
-        rs.sample_id, rs.route_id = rs.sample_id[idx], rs.route_id[idx]
+        order = {s: i for i, s in enumerate(rs.sample_id.to_pylist())}
+        idx = np.array([order[s] for s in ref.sample_id.to_pylist()])
+        rs.sample_id, rs.route_id = (
+            rs.sample_id.take(pa.array(idx)),
+            rs.route_id.take(pa.array(idx)),
+        )
         rs.ade, rs.fde, rs.l2 = rs.ade[idx], rs.fde[idx], rs.l2[idx]
         rs.columns = {k: v[idx] for k, v in rs.columns.items()}
 
@@ -246,7 +251,7 @@ def slice_masks(rs: RecordSet) -> dict[str, np.ndarray]:
 
 def _nanmean(x: np.ndarray) -> float:
     x = x[np.isfinite(x)]
-    return float(x.mean()) if len(x) else float("nan")
+    return float(x.mean(dtype=np.float64)) if len(x) else float("nan")
 
 
 def _reduction(ref: float | None, value: float | None) -> float | None:
@@ -261,8 +266,9 @@ def analyze(directory: Path | str, split: str = "test") -> dict:
     seeds = check_seeds(sets)
     order = [c for c in ALL if c in seeds] + sorted(c for c in seeds if c not in ALL)
     ref = next(iter(sets.values()))
-    routes, route_idx = np.unique(ref.route_id.astype(str), return_inverse=True)
-    n_routes = len(routes)
+    encoded = pc.dictionary_encode(ref.route_id)
+    route_idx = encoded.indices.to_numpy(zero_copy_only=False).astype(np.int64)
+    n_routes = len(encoded.dictionary)
     per_seed = {
         (c, s): {
             "ade": _nanmean(sets[(c, s)].ade),
