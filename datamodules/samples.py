@@ -87,7 +87,7 @@ def decode_image(source: bytes | Path | str, field: str = "image") -> Image.Imag
         else:
             im = Image.open(source)
         im.load()
-        return im
+        return im if im.mode == "RGB" else im.convert("RGB")
     except FileNotFoundError:
         raise DataError(
             "image file is missing",

@@ -24,3 +24,64 @@ def tiny_dataset(tmp_path_factory, town_cache) -> tuple[Path, dict]:
     out = tmp_path_factory.mktemp("tiny")
     summary = generate(out, get_preset("tiny"), seed=0, workers=1, progress=False)
     return out, summary
+
+
+LADDER_CONFIGS = ["plain_wp", "ru_sidecar", "shuffled_teacher", "const_vel"]
+LADDER_FIT = [
+    "--model.planner.hidden",
+    "32",
+    "--model.planner.layers",
+    "1",
+    "--model.planner.heads",
+    "2",
+    "--data.image_size",
+    "[64, 48]",
+    "--data.num_workers",
+    "0",
+    "--data.batch_size",
+    "4",
+    "--data.split_ratio",
+    "[0.6, 0.2, 0.2]",
+    "--data.generate_preset",
+    "null",
+    "--data.sample_interval",
+    "3",
+    "--data.eval_sample_interval",
+    "3",
+    "--trainer.enable_progress_bar",
+    "false",
+    "--trainer.log_every_n_steps",
+    "1",
+    "--trainer.max_steps",
+    "3",
+    "--trainer.val_check_interval",
+    "3",
+    "--run.subset_val_every_n_steps",
+    "0",
+]
+
+
+@pytest.fixture(scope="session")
+def ladder(tmp_path_factory):
+    """A small ladder run (4 configs x 2 seeds, 3 steps each) on a hand-made dataset."""
+    from lit_modules.ladder import main
+    from tests.lmdrive_fixture import labelled_dataset
+
+    root = labelled_dataset(tmp_path_factory.mktemp("ladderdata"), n=10)
+    out = tmp_path_factory.mktemp("ladder")
+    rc = main(
+        [
+            "--configs",
+            *LADDER_CONFIGS,
+            "--seeds",
+            "0",
+            "1",
+            "--data",
+            str(root),
+            "--out",
+            str(out),
+            "--",
+            *LADDER_FIT,
+        ]
+    )
+    return root, out, rc

@@ -6,46 +6,12 @@ from __future__ import annotations
 import json
 
 import pyarrow.parquet as pq
-import pytest
 
 from lit_modules import evaluate
 from lit_modules.ladder import DONE, main
 from lit_modules.presets import config_path
-from tests.lmdrive_fixture import labelled_dataset
-from tests.test_fit import SMALL
-
-FIT = [
-    *SMALL,
-    "--trainer.max_steps",
-    "3",
-    "--trainer.val_check_interval",
-    "3",
-    "--run.subset_val_every_n_steps",
-    "0",
-]
-CONFIGS = ["plain_wp", "ru_sidecar", "shuffled_teacher", "const_vel"]
-
-
-@pytest.fixture(scope="module")
-def ladder(tmp_path_factory):
-    root = labelled_dataset(tmp_path_factory.mktemp("ladderdata"), n=10)
-    out = tmp_path_factory.mktemp("ladder")
-    rc = main(
-        [
-            "--configs",
-            *CONFIGS,
-            "--seeds",
-            "0",
-            "1",
-            "--data",
-            str(root),
-            "--out",
-            str(out),
-            "--",
-            *FIT,
-        ]
-    )
-    return root, out, rc
+from tests.conftest import LADDER_CONFIGS as CONFIGS
+from tests.conftest import LADDER_FIT as FIT
 
 
 def test_ladder_runs_everything_once_and_analyses(ladder, capsys):

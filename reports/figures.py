@@ -1,0 +1,121 @@
+"""The report's figures (matplotlib, Agg): horizon-wise L2, route-level ΔFDE, and a sample
+sheet with the four views, projected waypoints and a bird's-eye view of the actors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.patches import Polygon
+
+from datamodules.lmdrive.conventions import CAMERA_RIG, VIEWS, box_corners, project_to_image
+from lit_modules.metrics import horizon_names
+
+GT, PRED, SIDECAR, MODEL = "#1b9e4b", "#d62728", "#ff8c00", "#1f5fbf"
+
+
+def _save(fig, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
+def horizon_figure(horizon: dict[str, list[float]], names: dict[str, str], path: Path) -> None:
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    for c, values in horizon.items():
+        t = [float(n[3:-1]) for n in horizon_names(len(values))]
+        style = "--" if names.get(c, c).endswith("†") else "-"
+        ax.plot(t, values, style, marker="o", ms=3, label=names.get(c, c))
+    ax.set_xlabel("horizon (s)")
+    ax.set_ylabel("L2 error (m)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    _save(fig, path)
+
+
+def route_delta_figure(deltas: dict[str, np.ndarray], names: dict[str, str], path: Path) -> None:
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    finite = [d[np.isfinite(d)] for d in deltas.values() if len(d)]
+    if finite:
+        lo, hi = min(float(d.min()) for d in finite), max(float(d.max()) for d in finite)
+        bins = np.linspace(lo, hi if hi > lo else lo + 1.0, 30)
+        for c, d in deltas.items():
+            ax.hist(d[np.isfinite(d)], bins=bins, alpha=0.45, label=names.get(c, c))
+    ax.axvline(0.0, color="k", lw=0.8)
+    ax.set_xlabel("route ΔFDE vs plain baseline (m), positive = better")
+    ax.set_ylabel("routes")
+    ax.legend(fontsize=7)
+    _save(fig, path)
+
+
+def _ground(points: np.ndarray) -> np.ndarray:
+    return np.column_stack([points, np.zeros(len(points))])
+
+
+def sample_figure(
+    views: list,
+    pred: np.ndarray,
+    target: np.ndarray,
+    sidecar: dict | None,
+    model: dict | None,
+    title: str,
+    path: Path,
+) -> None:
+    """``views``: four RGB arrays (front, left, right, rear); waypoints ``[T, 2]`` ego frame;
+    ``sidecar``: actors/actor_mask/selected arrays; ``model``: selected slot centres and futures."""
+    fig = plt.figure(figsize=(11, 6.2))
+    grid = fig.add_gridspec(2, 4, height_ratios=[1, 1.5])
+    for v, img in enumerate(views):
+        ax = fig.add_subplot(grid[0, v])
+        ax.imshow(img)
+        ax.set_title(VIEWS[v], fontsize=8)
+        ax.axis("off")
+        if v == 0:
+            h, w = img.shape[:2]
+            for pts, color in ((target, GT), (pred, PRED)):
+                uv, depth = project_to_image(_ground(pts), CAMERA_RIG[0], w, h)
+                ok = depth > 0.5
+                ax.plot(uv[ok, 0], uv[ok, 1], "-o", color=color, ms=3, lw=1.5)
+            ax.set_xlim(0, w)
+            ax.set_ylim(h, 0)
+    ax = fig.add_subplot(grid[1, 1:3])
+    if sidecar is not None:
+        actors, mask = sidecar["actors"], sidecar["actor_mask"]
+        chosen = set(int(i) for i in sidecar["selected"] if i >= 0)
+        for i in np.nonzero(mask)[0]:
+            x, y, s, c, length, width = actors[i, :6]
+            corners = box_corners(x, y, float(np.arctan2(s, c)), length, width, 0.0, 1.0)[::2, :2][
+                [0, 1, 3, 2]
+            ]
+            edge = SIDECAR if int(i) in chosen else "#777"
+            ax.add_patch(
+                Polygon(
+                    corners[:, ::-1] * [-1, 1],
+                    closed=True,
+                    fc="#ddd",
+                    ec=edge,
+                    lw=2 if int(i) in chosen else 0.8,
+                )
+            )
+    if model is not None:
+        for centre, fut in zip(model["centres"], model["futures"], strict=True):
+            ax.plot(-centre[1], centre[0], "x", color=MODEL, ms=7, mew=2)
+            ax.plot(-fut[:, 1], fut[:, 0], "--", color=MODEL, lw=1)
+    ax.plot(-target[:, 1], target[:, 0], "-o", color=GT, ms=3, label="ground truth")
+    ax.plot(-pred[:, 1], pred[:, 0], "-o", color=PRED, ms=3, label="prediction")
+    ax.add_patch(
+        Polygon([[-0.9, -2.3], [0.9, -2.3], [0.9, 2.3], [-0.9, 2.3]], closed=True, fc="#333")
+    )
+    ax.set_aspect("equal")
+    ax.set_xlim(-30, 30)
+    ax.set_ylim(-15, 45)
+    ax.set_xlabel("right (m)")
+    ax.set_ylabel("forward (m)")
+    ax.grid(alpha=0.25)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.suptitle(title, fontsize=9)
+    _save(fig, path)

@@ -1,0 +1,328 @@
+"""The FastAPI service: every endpoint, every error path, equality with the model, and the
+reports dashboard in a real headless Chromium."""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import socket
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+import torch
+from fastapi.testclient import TestClient
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from PIL import Image
+
+from app.service import TOKEN_ENV, create_app
+from datamodules.samples import build_inputs
+from lit_modules.checkpoint import load_module
+from lit_modules.config import ConfigError
+from reports.build import build_report
+
+VIEWS = ("front", "left", "right", "rear")
+
+
+def _jpeg(seed: int, size=(90, 70)) -> bytes:
+    rng = np.random.default_rng(seed)
+    buf = io.BytesIO()
+    Image.fromarray(rng.integers(0, 255, (size[1], size[0], 3), dtype=np.uint8)).save(
+        buf, format="JPEG"
+    )
+    return buf.getvalue()
+
+
+@pytest.fixture(scope="module")
+def served(ladder, tmp_path_factory):
+    _, out, rc = ladder
+    assert rc == 0
+    reports = tmp_path_factory.mktemp("reports")
+    build_report(out / "results.json", out / "records", reports, gallery=1)
+    ckpt = out / "runs" / "ru_sidecar" / "seed0" / "checkpoints" / "best.ckpt"
+    return ckpt, reports, out
+
+
+@pytest.fixture(scope="module")
+def client(served):
+    ckpt, reports, _ = served
+    return TestClient(create_app(ckpt, reports))
+
+
+def _payload(history=2, sizes=None) -> dict:
+    return {
+        "images": {
+            v: [
+                base64.b64encode(_jpeg(10 * i + h, (sizes or {}).get(v, (90, 70)))).decode()
+                for h in range(history)
+            ]
+            for i, v in enumerate(VIEWS)
+        },
+        "ego": {"speed": 5.0, "accel": 0.2, "yaw_rate": 0.01},
+        "command": 4,
+        "target_point": [20.0, -1.0],
+    }
+
+
+def _multipart(history=2):
+    files = [
+        (f"{v}_{h}", (f"{v}{h}.jpg", _jpeg(10 * i + h), "image/jpeg"))
+        for i, v in enumerate(VIEWS)
+        for h in range(history)
+    ]
+    data = {
+        "speed": "5.0",
+        "accel": "0.2",
+        "yaw_rate": "0.01",
+        "command": "4",
+        "target_x": "20.0",
+        "target_y": "-1.0",
+    }
+    return files, data
+
+
+def test_health_models_docs(client):
+    assert client.get("/healthz").json() == {"status": "ok", "model": "ru_sidecar"}
+    m = client.get("/models").json()["models"][0]
+    assert m["config_id"] == "ru_sidecar" and m["interface"] == "student"
+    assert (
+        m["inputs"]["views"] == list(VIEWS)
+        and m["inputs"]["history"] == 2
+        and m["inputs"]["image_size"] == [64, 48]
+    )
+    spec = client.get("/openapi.json").json()
+    assert (
+        "/predict" in spec["paths"]
+        and "multipart/form-data" in spec["paths"]["/predict"]["post"]["requestBody"]["content"]
+    )
+    assert client.get("/docs").status_code == 200
+
+
+def test_predict_json_and_multipart_match_the_model(client, served):
+    ckpt, _, _ = served
+    r = client.post("/predict", json=_payload())
+    assert r.status_code == 200, r.text
+    body = r.json()
+    assert (
+        len(body["waypoints"]) == 6
+        and body["config_id"] == "ru_sidecar"
+        and body["model"] == "student"
+    )
+    assert len(body["slots"]) == 16 and len(body["selected"]) == 5
+    assert (
+        set(body["slots"][0]) == {"centre", "class", "objectness"}
+        and len(body["selected"][0]["future"]) == 6
+    )
+    files, data = _multipart()
+    r2 = client.post("/predict", files=files, data=data)
+    assert r2.status_code == 200, r2.text
+    assert r2.json()["waypoints"] == body["waypoints"]
+    # The same inputs through the training input builder and the model directly.
+    module, _ = load_module(ckpt)
+    frames = [
+        [Image.open(io.BytesIO(_jpeg(10 * i + h))).convert("RGB") for i in range(4)]
+        for h in range(2)
+    ]
+    inputs = build_inputs(frames, [5.0, 0.2, 0.01], 4, [20.0, -1.0], (64, 48), 2)
+    with torch.no_grad():
+        direct = module({"inputs": {k: v[None] for k, v in inputs.items()}})["waypoints"][0]
+    assert body["waypoints"] == direct.tolist()
+
+
+def test_images_of_any_size(client):
+    sizes = {"front": (800, 600), "left": (31, 17), "right": (128, 96), "rear": (300, 500)}
+    assert client.post("/predict", json=_payload(sizes=sizes)).status_code == 200
+
+
+def _error(resp, status: int, field: str):
+    assert resp.status_code == status, resp.text
+    assert field in json.dumps(resp.json()), resp.text
+
+
+def test_input_errors_are_422_naming_the_field(client):
+    p = _payload()
+    p["images"]["front"] = p["images"]["front"][:1]
+    _error(client.post("/predict", json=p), 422, "images.front")
+    p = _payload()
+    del p["images"]["rear"]
+    _error(client.post("/predict", json=p), 422, "rear")
+    p = _payload()
+    p["images"]["left"][0] = base64.b64encode(b"not an image").decode()
+    _error(client.post("/predict", json=p), 422, "images.left[0]")
+    p = _payload()
+    p["images"]["left"][1] = "%%% not base64"
+    _error(client.post("/predict", json=p), 422, "images.left")
+    p = _payload()
+    p["command"] = 7
+    _error(client.post("/predict", json=p), 422, "command")
+    p = _payload()
+    del p["ego"]
+    _error(client.post("/predict", json=p), 422, "ego")
+    p = _payload()
+    text = json.dumps(p).replace('"speed": 5.0', '"speed": NaN')
+    _error(
+        client.post("/predict", content=text, headers={"content-type": "application/json"}),
+        422,
+        "speed",
+    )
+    text = json.dumps(_payload()).replace('"yaw_rate": 0.01', '"yaw_rate": 1e999')
+    _error(
+        client.post("/predict", content=text, headers={"content-type": "application/json"}),
+        422,
+        "yaw_rate",
+    )
+    _error(
+        client.post("/predict", content="{broken", headers={"content-type": "application/json"}),
+        422,
+        "body",
+    )
+    files, data = _multipart()
+    del data["target_y"]
+    _error(client.post("/predict", files=files, data=data), 422, "target_y")
+    files, data = _multipart()
+    data["speed"] = "inf"
+    _error(client.post("/predict", files=files, data=data), 422, "speed")
+    files, data = _multipart()
+    data["command"] = "LEFT"
+    _error(client.post("/predict", files=files, data=data), 422, "command")
+    files, _ = _multipart()
+    assert (
+        client.post("/predict", content=b"x", headers={"content-type": "text/plain"}).status_code
+        == 415
+    )
+
+
+def test_body_limit_token_and_paths(served, monkeypatch):
+    ckpt, reports, out = served
+    small = TestClient(create_app(ckpt, reports, max_body_bytes=20_000))
+    _error(small.post("/predict", json=_payload()), 413, "byte limit")
+    big = b"x" * 50_000
+    assert small.post(
+        "/predict",
+        content=big,
+        headers={"content-type": "application/json", "transfer-encoding": "chunked"},
+    ).status_code in (413, 422)
+    monkeypatch.setenv(TOKEN_ENV, "s3cret")
+    guarded = TestClient(create_app(ckpt, reports))
+    assert guarded.post("/predict", json=_payload()).status_code == 401
+    assert (
+        guarded.post(
+            "/predict", json=_payload(), headers={"Authorization": "Bearer wrong"}
+        ).status_code
+        == 401
+    )
+    assert (
+        guarded.post(
+            "/predict", json=_payload(), headers={"Authorization": "Bearer s3cret"}
+        ).status_code
+        == 200
+    )
+    assert guarded.get("/healthz").status_code == 200
+    for path in (
+        "/reports/../../../etc/passwd",
+        "/reports/%2e%2e/%2e%2e/etc/passwd",
+        "/reports/..%2f..%2fetc/passwd",
+        "/reports/nope.html",
+    ):
+        assert guarded.get(path).status_code == 404, path
+    assert guarded.get("/reports/").status_code == 200
+    with pytest.raises(ConfigError, match="not deployable"):
+        create_app(out / "runs" / "sim_state" / "seed0" / "checkpoints" / "best.ckpt")
+
+
+def test_concurrent_requests_are_consistent(client):
+    payload = _payload()
+    with ThreadPoolExecutor(8) as pool:
+        results = list(pool.map(lambda _: client.post("/predict", json=payload), range(16)))
+    assert all(r.status_code == 200 for r in results)
+    assert len({json.dumps(r.json()["waypoints"]) for r in results}) == 1
+
+
+@settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    st.recursive(
+        st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=20),
+        lambda c: st.lists(c, max_size=4) | st.dictionaries(st.text(max_size=10), c, max_size=4),
+        max_leaves=12,
+    )
+)
+def test_no_body_makes_a_500(client, body):
+    r = client.post(
+        "/predict",
+        content=json.dumps(body, allow_nan=True),
+        headers={"content-type": "application/json"},
+    )
+    assert r.status_code < 500, r.text
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_dashboard_in_headless_chromium(served):
+    import uvicorn
+    from playwright.sync_api import sync_playwright
+
+    ckpt, reports, _ = served
+    port = _free_port()
+    server = uvicorn.Server(
+        uvicorn.Config(create_app(ckpt, reports), host="127.0.0.1", port=port, log_level="warning")
+    )
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    for _ in range(100):
+        if server.started:
+            break
+        time.sleep(0.1)
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(
+                executable_path="/usr/bin/chromium",
+                args=[
+                    "--no-sandbox",
+                    "--disable-gpu",
+                    "--disable-quic",
+                    "--no-first-run",
+                    "--disable-background-networking",
+                    "--disable-component-update",
+                    "--disable-sync",
+                ],
+            )
+            page = browser.new_page()
+            errors, failed = [], []
+            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.on("requestfailed", lambda r: failed.append(r.url))
+            page.goto(f"http://127.0.0.1:{port}/")
+            assert page.locator("#experiments").count() == 1
+            page.click("#experiments a")
+            page.wait_for_load_state("networkidle")
+            for table in (
+                "#main-table",
+                "#route-paired-table",
+                "#slice-table",
+                "#diagnostics-table",
+                "#generator-table",
+                "#provenance-table",
+            ):
+                assert page.locator(table).count() == 1, table
+            assert page.locator("#main-table tbody tr").count() == 4
+            assert "RU-sidecar, no teacher" in page.inner_text("#main-table")
+            assert page.evaluate("document.getElementById('horizon-l2-figure').naturalWidth") > 0
+            broken = page.evaluate(
+                "Array.from(document.images).filter(i => !(i.complete && i.naturalWidth > 0)).map(i => i.src)"
+            )
+            assert page.evaluate("document.images.length") >= 3 and broken == []
+            assert errors == [] and failed == []
+            browser.close()
+    finally:
+        server.should_exit = True
+        thread.join(timeout=10)
