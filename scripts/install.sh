@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Install everything RU-sidecar needs on a Debian/Ubuntu machine (run as root, or with sudo):
-# Mesa's EGL for headless rendering, Python's venv module if missing, and a virtual
-# environment in .venv holding the project with its runtime and dev dependencies.
+# Mesa's EGL for headless rendering, Chromium for the dashboard's browser test, Python's venv
+# module if missing, and a virtual environment in .venv holding the project with its runtime
+# and dev dependencies.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -17,6 +18,8 @@ ldconfig -p | grep -q 'libEGL.so.1' || packages+=(libegl1)
 compgen -G '/usr/lib/*/dri/swrast_dri.so' >/dev/null || compgen -G '/usr/lib/*/dri/libdril_dri.so' >/dev/null \
     || packages+=(libgl1-mesa-dri)
 "$PYTHON" -c 'import ensurepip, venv' 2>/dev/null || packages+=(python3-venv)
+# The dashboard's browser test drives Debian's Chromium through Playwright (no browser download).
+command -v chromium >/dev/null 2>&1 || packages+=(chromium)
 if ((${#packages[@]})); then
     echo "installing Debian packages: ${packages[*]}"
     apt-get update -qq
