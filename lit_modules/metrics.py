@@ -17,7 +17,9 @@ def _l2(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return torch.linalg.vector_norm(pred.float() - target.float(), dim=-1)
 
 
-class ADE(Metric):
+class _Mean(Metric):
+    """A mean of per-sample values: a float64 sum and an integer count, both sum-reduced."""
+
     full_state_update = False
     higher_is_better = False
 
@@ -26,6 +28,11 @@ class ADE(Metric):
         self.add_state("total", torch.tensor(0.0, dtype=torch.float64), dist_reduce_fx="sum")
         self.add_state("count", torch.tensor(0, dtype=torch.int64), dist_reduce_fx="sum")
 
+    def compute(self) -> torch.Tensor:
+        return (self.total / self.count).float() if self.count > 0 else torch.tensor(float("nan"))
+
+
+class ADE(_Mean):
     def update(self, pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> None:
         err = _l2(pred, target)
         m = mask.to(err.dtype)
@@ -35,27 +42,13 @@ class ADE(Metric):
         self.total += per.double().sum()
         self.count += has.sum()
 
-    def compute(self) -> torch.Tensor:
-        return (self.total / self.count).float() if self.count > 0 else torch.tensor(float("nan"))
 
-
-class FDE(Metric):
-    full_state_update = False
-    higher_is_better = False
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.add_state("total", torch.tensor(0.0, dtype=torch.float64), dist_reduce_fx="sum")
-        self.add_state("count", torch.tensor(0, dtype=torch.int64), dist_reduce_fx="sum")
-
+class FDE(_Mean):
     def update(self, pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> None:
         err = _l2(pred[:, -1], target[:, -1])
         valid = mask[:, -1].bool()
         self.total += err[valid].double().sum()
         self.count += valid.sum()
-
-    def compute(self) -> torch.Tensor:
-        return (self.total / self.count).float() if self.count > 0 else torch.tensor(float("nan"))
 
 
 class HorizonL2(Metric):
@@ -157,34 +150,21 @@ class PrecisionAtK(_SelectorMetric):
         self.total += top.sum()
 
 
-class _DynMetric(Metric):
-    full_state_update = False
-    higher_is_better = False
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.add_state("sum", torch.tensor(0.0, dtype=torch.float64), dist_reduce_fx="sum")
-        self.add_state("count", torch.tensor(0, dtype=torch.int64), dist_reduce_fx="sum")
-
-    def compute(self) -> torch.Tensor:
-        return (self.sum / self.count).float() if self.count > 0 else torch.tensor(float("nan"))
-
-
-class DynADE(_DynMetric):
+class DynADE(_Mean):
     """Mean L2 of the selected, matched slots' predicted future positions over their valid
     steps, averaged over such slots: ``update(futures [B, K, T_a, 6], selected [B, K],
     matched [B, N], actor_future [B, A, T_a, 6], actor_future_mask [B, A, T_a])``."""
 
     def update(self, futures, selected, matched, actor_future, actor_future_mask) -> None:
         s, n, _, _ = dynamics_errors(futures, selected, matched, actor_future, actor_future_mask)
-        self.sum += s.double().sum()
+        self.total += s.double().sum()
         self.count += n.sum()
 
 
-class DynFDE(_DynMetric):
+class DynFDE(_Mean):
     """L2 at the last actor-future step, over selected, matched slots whose last step is valid."""
 
     def update(self, futures, selected, matched, actor_future, actor_future_mask) -> None:
         _, _, s, n = dynamics_errors(futures, selected, matched, actor_future, actor_future_mask)
-        self.sum += s.double().sum()
+        self.total += s.double().sum()
         self.count += n.sum()

@@ -27,7 +27,8 @@ def tiny_dataset(tmp_path_factory, town_cache) -> tuple[Path, dict]:
 
 
 LADDER_CONFIGS = ["plain_wp", "ru_sidecar", "shuffled_teacher", "const_vel"]
-LADDER_FIT = [
+# Small models and data settings for end-to-end runs on the hand-made datasets.
+FIT_SMALL = [
     "--model.planner.hidden",
     "32",
     "--model.planner.layers",
@@ -52,6 +53,9 @@ LADDER_FIT = [
     "false",
     "--trainer.log_every_n_steps",
     "1",
+]
+LADDER_FIT = [
+    *FIT_SMALL,
     "--trainer.max_steps",
     "3",
     "--trainer.val_check_interval",
@@ -59,6 +63,26 @@ LADDER_FIT = [
     "--run.subset_val_every_n_steps",
     "0",
 ]
+
+
+def run_ladder(root, out) -> int:
+    from lit_modules.ladder import main
+
+    return main(
+        [
+            "--configs",
+            *LADDER_CONFIGS,
+            "--seeds",
+            "0",
+            "1",
+            "--data",
+            str(root),
+            "--out",
+            str(out),
+            "--",
+            *LADDER_FIT,
+        ]
+    )
 
 
 @pytest.fixture(scope="session")

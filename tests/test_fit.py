@@ -16,34 +16,8 @@ from lit_modules import export_teacher, fit
 from lit_modules.checkpoint import load_module, read_checkpoint
 from lit_modules.module import LadderModule
 from lit_modules.presets import config_path
+from tests.conftest import FIT_SMALL as SMALL
 from tests.lmdrive_fixture import labelled_dataset
-
-SMALL = [
-    "--model.planner.hidden",
-    "32",
-    "--model.planner.layers",
-    "1",
-    "--model.planner.heads",
-    "2",
-    "--data.image_size",
-    "[64, 48]",
-    "--data.num_workers",
-    "0",
-    "--data.batch_size",
-    "4",
-    "--data.split_ratio",
-    "[0.6, 0.2, 0.2]",
-    "--data.generate_preset",
-    "null",
-    "--data.sample_interval",
-    "3",
-    "--data.eval_sample_interval",
-    "3",
-    "--trainer.enable_progress_bar",
-    "false",
-    "--trainer.log_every_n_steps",
-    "1",
-]
 
 
 @pytest.fixture(scope="module")

@@ -8,10 +8,10 @@ import json
 import pyarrow.parquet as pq
 
 from lit_modules import evaluate
-from lit_modules.ladder import DONE, main
+from lit_modules.ladder import DONE
 from lit_modules.presets import config_path
 from tests.conftest import LADDER_CONFIGS as CONFIGS
-from tests.conftest import LADDER_FIT as FIT
+from tests.conftest import run_ladder
 
 
 def test_ladder_runs_everything_once_and_analyses(ladder, capsys):
@@ -40,24 +40,7 @@ def test_ladder_runs_everything_once_and_analyses(ladder, capsys):
     records_before = {p.name: p.stat().st_mtime_ns for p in (out / "records").glob("*.parquet")}
     (out / "runs" / "plain_wp" / "seed1" / DONE).unlink()
     capsys.readouterr()
-    assert (
-        main(
-            [
-                "--configs",
-                *CONFIGS,
-                "--seeds",
-                "0",
-                "1",
-                "--data",
-                str(root),
-                "--out",
-                str(out),
-                "--",
-                *FIT,
-            ]
-        )
-        == 0
-    )
+    assert run_ladder(root, out) == 0
     assert "resuming from" in (out / "runs" / "plain_wp" / "seed1" / "fit.log").read_text()
     assert {
         p.name: p.stat().st_mtime_ns for p in (out / "records").glob("*.parquet")
