@@ -44,19 +44,26 @@ def test_ladder_rows_follow_design_table():
 
 
 @pytest.mark.parametrize(
-    "config_id", ["ru_sidecar", "plain_wp", "sim_state_dyn", "oracle_selected"]
+    ("config_id", "preset"),
+    [
+        ("ru_sidecar", "cpu"),
+        ("plain_wp", "cpu"),
+        ("sim_state_dyn", "cpu"),
+        ("oracle_selected", "cpu"),
+        ("ru_sidecar", "paper"),
+    ],
 )
-def test_cli_builds_paper_and_cpu_models(config_id, tmp_path):
-    for preset in ("cpu",):
-        cli = build_cli(
-            [
-                "--config",
-                str(config_path(config_id, preset)),
-                "--trainer.default_root_dir",
-                str(tmp_path),
-            ]
-        )
-        assert cli.model.cfg.config_id == config_id
-        assert cli.model.cfg.encoder.image_size == tuple(
-            render(config_id, preset)["data"]["image_size"]
-        )
+def test_cli_builds_models_from_the_configs(config_id, preset, tmp_path):
+    cli = build_cli(
+        [
+            "--config",
+            str(config_path(config_id, preset)),
+            "--trainer.default_root_dir",
+            str(tmp_path),
+        ]
+    )
+    assert cli.model.cfg.config_id == config_id
+    assert cli.model.cfg.encoder.image_size == tuple(
+        render(config_id, preset)["data"]["image_size"]
+    )
+    assert cli.model.cfg.encoder.history == render(config_id, preset)["data"]["history"]
