@@ -147,12 +147,13 @@ class Predictor:
         }
 
     def predict(self, images, ego, command, target_point) -> dict:
-        inputs = build_inputs(
-            images, ego, command, target_point, self.image_size, self.history, self.views
-        )
-        batch = {"inputs": {k: v.unsqueeze(0) for k, v in inputs.items()}}
+        # Building (torch resizes) and the forward share one lock: on a CPU server, requests
+        # taking turns beat requests fighting over the same cores.
         with self.lock, torch.inference_mode():
-            out = self.module(batch)
+            inputs = build_inputs(
+                images, ego, command, target_point, self.image_size, self.history, self.views
+            )
+            out = self.module({"inputs": {k: v.unsqueeze(0) for k, v in inputs.items()}})
         result = {
             "waypoints": out["waypoints"][0].tolist(),
             "model": self.cfg.interface,

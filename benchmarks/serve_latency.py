@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import base64
 import io
+import json
 import socket
 import subprocess
 import sys
@@ -100,16 +101,21 @@ def main() -> None:
                 c.post(f"{url}/predict", json=body).raise_for_status()
                 lat1.append(time.perf_counter() - t0)
 
+        shared = httpx.Client(timeout=120, limits=httpx.Limits(max_connections=8))
+        content = json.dumps(body).encode()
+
         def one(_):
-            with httpx.Client(timeout=120) as c8:
-                t0 = time.perf_counter()
-                c8.post(f"{url}/predict", json=body).raise_for_status()
-                return time.perf_counter() - t0
+            t0 = time.perf_counter()
+            shared.post(
+                f"{url}/predict", content=content, headers={"content-type": "application/json"}
+            ).raise_for_status()
+            return time.perf_counter() - t0
 
         t0 = time.perf_counter()
         with ThreadPoolExecutor(8) as pool:
             lat8 = list(pool.map(one, range(args.requests * 2)))
         rps8 = len(lat8) / (time.perf_counter() - t0)
+        shared.close()
     finally:
         server.terminate()
         server.wait(timeout=30)
