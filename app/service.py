@@ -18,8 +18,10 @@ import threading
 from pathlib import Path
 from typing import Annotated
 
+import swagger_ui_bundle
 import torch
 from fastapi import FastAPI, HTTPException, Request
+from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import JSONResponse, RedirectResponse
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -236,7 +238,26 @@ def create_app(
         title="RU-sidecar",
         description="Camera-first waypoint prediction: POST /predict with multi-view RGB, ego state, command and target point.",
         version="0.1.0",
+        docs_url=None,
+        redoc_url=None,
     )
+    # The bundled Swagger UI (4.x) renders OpenAPI 3.0 documents.
+    app.openapi_version = "3.0.3"
+    # The interactive docs with Swagger UI's assets served from the package, not a CDN.
+    app.mount(
+        "/docs-assets", StaticFiles(directory=swagger_ui_bundle.swagger_ui_path), name="docs-assets"
+    )
+
+    @app.get("/docs", include_in_schema=False)
+    def docs():
+        return get_swagger_ui_html(
+            openapi_url="/openapi.json",
+            title="RU-sidecar API",
+            swagger_js_url="/docs-assets/swagger-ui-bundle.js",
+            swagger_css_url="/docs-assets/swagger-ui.css",
+            swagger_favicon_url="/docs-assets/favicon-32x32.png",
+        )
+
     app.state.predictor = predictor
 
     @app.exception_handler(InputError)

@@ -322,6 +322,10 @@ def test_dashboard_in_headless_chromium(served):
             )
             assert page.evaluate("document.images.length") >= 3 and broken == []
             assert errors == [] and failed == []
+            # The API docs render offline: Swagger UI's assets come from the service itself.
+            page.goto(f"http://127.0.0.1:{port}/docs")
+            page.wait_for_selector("#operations-default-predict_predict_post", timeout=20_000)
+            assert errors == [] and failed == []
             browser.close()
     finally:
         server.should_exit = True
