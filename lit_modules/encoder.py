@@ -71,10 +71,6 @@ class ImageEncoder(nn.Module):
         self.col_emb = nn.Parameter(torch.randn(fw, dim) * 0.02)
         self.views, self.history = cfg.views, cfg.history
 
-    @property
-    def tokens_per_sample(self) -> int:
-        return self.history * self.views * self.grid[0] * self.grid[1]
-
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         b, hist, v = images.shape[:3]
         x = images.reshape(b * hist * v, *images.shape[3:])

@@ -27,7 +27,6 @@ import numpy as np
 
 from datamodules.errors import DataError
 from datamodules.lmdrive.conventions import (
-    ACTOR_RADIUS_M,
     CYCLIST_MAX_HALF_WIDTH_M,
     EGO_ROW_RADIUS_M,
     FRAME_RATE_HZ,
@@ -378,7 +377,3 @@ class Route:
                     out[i] = float(loc[2]) if len(loc) > 2 else 0.0
                     break
         return out
-
-
-def within_radius(actors: EgoFrameActors, radius: float = ACTOR_RADIUS_M) -> np.ndarray:
-    return actors.distance <= radius
