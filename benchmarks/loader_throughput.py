@@ -1,138 +1,156 @@
-"""Training-loader throughput against the raw JPEG decode rate of the same images.
+"""Training-loader throughput with and without the frame cache, against the bare work.
 
-Generates a few ``mini`` routes (or uses ``--data DIR``), builds their labels (timing the
-label build per worker), then measures in the same run:
+Builds a few ``mini`` routes (or symlinks the first routes of ``--data``; its folders are
+never written to), their labels and their frame cache at the model's input size into a
+temporary folder, then measures in the same run, over the same samples (the first
+``batches x batch_size`` training samples, in order):
 
-* raw decode: the images of the sampled frames decoded with the loader's own decoder
-  (libjpeg-turbo through simplejpeg) in ``--workers`` processes;
-* the training loader: ``LMDriveDataModule`` at the ``mini`` resolution and history with
-  ``--workers`` DataLoader workers, full batches per the sample contract.
+* raw decode: the JPEGs of those samples decoded at the model size (libjpeg-turbo's DCT
+  scaling, the loader's own decoder) in ``--workers`` processes;
+* cache read: the same frames copied out of the memory-mapped cache in ``--workers``
+  processes;
+* the training loader from JPEGs and from the cache: ``LMDriveDataModule`` batches of the
+  sample contract with ``--workers`` DataLoader workers and a sequential batch sampler;
+  the first batches (worker start-up and everything prefetched meanwhile) are discarded.
 
-The ratio compares images per second delivered by the loader (history x views per sample)
-with images per second of the bare decode; the target is >= 0.8.
-
-    python benchmarks/loader_throughput.py [--data DIR] [--routes 4] [--workers 2] [--batches 40]
+    python benchmarks/loader_throughput.py [--data DIR] [--routes 4] [--workers 2] [--batches 40] [--image-size 128x96]
 """
 
 from __future__ import annotations
 
 import argparse
 import multiprocessing as mp
-import shutil
-import tempfile
 import time
 from pathlib import Path
 
-import simplejpeg
+import numpy as np
+from bench_data import bench_data
+from torch.utils.data import DataLoader, Subset
 
-from datamodules.constants import H
+from datamodules.cli import image_size
 from datamodules.datamodule import LMDriveDataModule
 from datamodules.dataset import history_frames
-from datamodules.sidecar.build import build_labels
-from datamodules.sim.generate import generate
-from datamodules.sim.presets import get_preset
+from datamodules.frame_cache.store import CacheKey, RouteFrames, cache_dir
+from datamodules.images import read_jpeg
+from datamodules.samples import collate
+from datamodules.sampling import ShardedBatchSampler
+
+PREFETCH = 2  # the DataLoader's prefetch_factor
 
 
-def _decode(paths: list[str]) -> int:
+def _decode(job: tuple[list[str], tuple[int, int]]) -> int:
+    paths, size = job
     for p in paths:
-        with open(p, "rb") as f:
-            simplejpeg.decode_jpeg(f.read(), colorspace="RGB")
+        read_jpeg(p, size)
     return len(paths)
 
 
-def raw_decode_rate(paths: list[str], workers: int) -> float:
-    chunks = [paths[i::workers] for i in range(workers)]
+def _read_cache(job: list[tuple[str, int]]) -> int:
+    shards: dict[str, RouteFrames] = {}
+    n = 0
+    for folder, frame in job:
+        shard = shards.setdefault(folder, RouteFrames(Path(folder)))
+        n += np.array(shard.frames[frame]).shape[0]
+    return n
+
+
+def pool_rate(fn, items: list, workers: int, extra=None) -> float:
+    """Items per second of ``fn`` over ``items`` split across ``workers`` warm processes."""
+    chunks = [items[i::workers] for i in range(workers)]
+    wrap = (lambda c: (c, extra)) if extra is not None else (lambda c: c)
     with mp.get_context("spawn").Pool(workers) as pool:
-        pool.map(_decode, [c[:4] for c in chunks])  # warm the workers up
+        pool.map(fn, [wrap(c[:4]) for c in chunks])  # start-up is not throughput
         t0 = time.perf_counter()
-        n = sum(pool.map(_decode, chunks))
+        n = sum(pool.map(fn, [wrap(c) for c in chunks]))
     return n / (time.perf_counter() - t0)
+
+
+def loader_rate(ds, n: int, batch_size: int, workers: int, warmup: int) -> float:
+    """Samples per second of the DataLoader once start-up and prefetch are behind it."""
+    loader = DataLoader(
+        Subset(ds, range(n)),
+        batch_sampler=ShardedBatchSampler(n, batch_size, shuffle=False),
+        num_workers=workers,
+        collate_fn=collate,
+        prefetch_factor=PREFETCH if workers else None,
+    )
+    it = iter(loader)
+    for _ in range(warmup):
+        next(it)
+    t0 = time.perf_counter()
+    seen = sum(batch["inputs"]["images"].shape[0] for batch in it)
+    return seen / (time.perf_counter() - t0)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--data", type=Path)
+    parser.add_argument("--data", type=Path, help="an existing dataset root (read only)")
     parser.add_argument("--routes", type=int, default=4)
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--batches", type=int, default=40)
+    parser.add_argument("--batches", type=int, default=40, help="timed batches")
     parser.add_argument("--batch-size", type=int, default=16)
+    parser.add_argument("--image-size", type=image_size, default=(128, 96))
+    parser.add_argument("--history", type=int, default=2)
     args = parser.parse_args()
-    preset = get_preset("mini")
-    tmp = None
-    root = args.data
-    if root is None:
-        tmp = Path(tempfile.mkdtemp(prefix="loader-bench-"))
-        root = tmp / "mini"
-        generate(
-            root,
-            preset.with_overrides(routes=args.routes),
-            seed=7,
-            workers=args.workers,
-            progress=False,
-        )
-    try:
-        s = build_labels(root, workers=args.workers, force=True, progress=False)
-        per_worker = s["frames_per_second"] / args.workers
+    key = CacheKey(args.image_size)
+    warmup = args.workers * PREFETCH + 1
+    with bench_data(args.data, args.routes, args.workers, key) as bd:
+        ls, cs = bd.label_summary, bd.cache_summary
         print(
-            f"label build: {s['frames_labelled']} frames in {s['seconds']:.1f} s with {args.workers} workers "
-            f"= {s['frames_per_second']:.1f} samples/s ({per_worker:.1f} per worker)"
+            f"label build: {ls['frames_labelled']} frames in {ls['seconds']:.1f} s "
+            f"({ls['frames_per_second']:.1f} frames/s, {args.workers} workers)"
         )
-        dm = LMDriveDataModule(
-            root=str(root),
-            image_size=preset.resolution,
-            history=H,
-            batch_size=args.batch_size,
-            num_workers=args.workers,
-            split_ratio=(0.8, 0.1, 0.1) if len(list(root.glob("routes_*"))) >= 10 else (1, 0, 0),
-        )
-        dm.setup("fit")
-        ds = dm.datasets["train"]
-        n_samples = min(len(ds), args.batches * args.batch_size)
-        paths = []
-        for ref in ds.refs[:n_samples]:
-            route = ds.routes[ref.route]
-            for f in history_frames(ref.frame, H):
-                paths += [str(p) for p in route.image_files(f)]
-        raw = raw_decode_rate(paths, args.workers)
-        # Batch assembly in this process alone, against decoding the same files here.
-        t0 = time.perf_counter()
-        _decode(paths)
-        decode_one = len(paths) / (time.perf_counter() - t0)
-        n_batches = max(1, n_samples // args.batch_size)
-        t0 = time.perf_counter()
-        for k in range(n_batches):
-            ds.__getitems__(list(range(k * args.batch_size, (k + 1) * args.batch_size)))
-        assemble = n_batches * args.batch_size / (time.perf_counter() - t0)
-        loader = dm.train_dataloader()
-        it = iter(loader)
-        next(it)  # worker start-up is not throughput
-        t0 = time.perf_counter()
-        seen = 0
-        for _ in range(args.batches - 1):
-            try:
-                batch = next(it)
-            except StopIteration:
-                break
-            seen += batch["inputs"]["images"].shape[0]
-        dt = time.perf_counter() - t0
-        per_sample = H * len(ds.views)
-        loader_rate = seen / dt
-        w, h = preset.resolution
-        print(f"images {w}x{h}, history {H}, {len(ds.views)} views: {per_sample} JPEGs per sample")
-        print(f"raw JPEG decode ({args.workers} processes): {raw:8.1f} images/s")
         print(
-            f"training loader ({args.workers} workers):  {loader_rate:8.1f} samples/s = {loader_rate * per_sample:8.1f} images/s"
+            f"cache build: {cs['frames_cached']} frames in {cs['seconds']:.1f} s "
+            f"({cs['frames_per_second']:.1f} frames/s, {cs['bytes_cached'] / 2**20:.0f} MiB)"
         )
-        print(f"ratio loader / raw decode: {loader_rate * per_sample / raw:.2f}  (target >= 0.8)")
-        print(
-            f"one process: decode {decode_one:.1f} images/s, batch assembly {assemble:.1f} samples/s "
-            f"= {assemble * per_sample:.1f} images/s, ratio {assemble * per_sample / decode_one:.2f}"
-        )
-    finally:
-        if tmp is not None:
-            shutil.rmtree(tmp, ignore_errors=True)
+        common = {
+            "root": str(bd.root),
+            "labels_dir": str(bd.labels_dir),
+            "image_size": args.image_size,
+            "history": args.history,
+            "split_ratio": (1.0, 0.0, 0.0),
+            "num_workers": 0,
+        }
+        plain = LMDriveDataModule(**common)
+        cached = LMDriveDataModule(**common, cache=True, cache_dir=str(bd.cache_dir))
+        plain.setup("fit")
+        cached.setup("fit")
+        ds, ds_cached = plain.datasets["train"], cached.datasets["train"]
+        n = min(len(ds), (args.batches + warmup) * args.batch_size)
+        timed = n - warmup * args.batch_size
+        if timed <= 0:
+            raise SystemExit(f"only {len(ds)} samples: use more --routes")
+        refs = ds.refs[warmup * args.batch_size : n]
+        frames = [
+            (ds.routes[r.route], f) for r in refs for f in history_frames(r.frame, args.history)
+        ]
+        paths = [str(route.image_file(v, f)) for route, f in frames for v in ds.views]
+        folders = [(str(cache_dir(route.path, key, bd.cache_dir)), f) for route, f in frames]
+        per_sample = args.history * len(ds.views)
+        raw = pool_rate(_decode, paths, args.workers, args.image_size)
+        cache_read = pool_rate(_read_cache, folders, args.workers)
+        jpeg_loader = loader_rate(ds, n, args.batch_size, args.workers, warmup) * per_sample
+        cache_loader = loader_rate(ds_cached, n, args.batch_size, args.workers, warmup) * per_sample
+    w, h = args.image_size
+    print(
+        f"{timed} samples x {per_sample} images ({args.history} history x {len(ds.views)} views) "
+        f"at {w}x{h}, {args.workers} processes each, batch {args.batch_size}"
+    )
+    print(f"raw JPEG decode         {raw:10.1f} images/s")
+    print(
+        f"cache read              {cache_read:10.1f} images/s   {cache_read / raw:6.2f} x raw decode"
+    )
+    print(
+        f"loader from JPEGs       {jpeg_loader:10.1f} images/s = {jpeg_loader / per_sample:7.1f} samples/s"
+        f"   {jpeg_loader / raw:6.2f} x raw decode"
+    )
+    print(
+        f"loader from the cache   {cache_loader:10.1f} images/s = {cache_loader / per_sample:7.1f} samples/s"
+        f"   {cache_loader / cache_read:6.2f} x cache read, {cache_loader / jpeg_loader:6.2f} x loader from JPEGs"
+    )
 
 
 if __name__ == "__main__":

@@ -1,19 +1,35 @@
-"""Training throughput of the ladder's models: samples/s and peak memory per preset.
+"""Training throughput of the ladder's models: samples/s and peak memory per preset, on
+synthetic batches and with the real loader, and their ratio.
 
-Times full optimizer steps (forward, every active loss, backward, clipping, AdamW) on
-synthetic batches of the preset's exact shapes, so the figure is the model's and not the
-loader's. On a GPU it also counts the FLOPs of one step (torch's FlopCounterMode) and
-reports the achieved fraction of the device's dense bf16 peak.
+Times full optimizer steps (forward, every active loss, backward, clipping, AdamW):
 
-    python benchmarks/train_throughput.py [--preset cpu|paper|both] [--configs ru_sidecar plain_wp] [--steps 10]
+* ``synthetic``: batches of the preset's exact shapes made once in memory, so the figure is
+  the model's alone;
+* ``cache``: batches from ``LMDriveDataModule`` with the preset's loader settings (workers,
+  pinned memory, the model-resolution frame cache) over a few generated ``mini`` routes,
+  or the first routes of ``--data`` (never written to: labels and cache go to a temporary
+  folder); the loader's start-up and prefetch are discarded as warm-up;
+* ``jpeg``: the same loader decoding JPEGs on every step (the cache off).
+
+Every (config, mode) runs in its own subprocess, so peak memory is per configuration. On
+a GPU it also counts the FLOPs of one step (torch's FlopCounterMode), reports the achieved
+fraction of the device's dense bf16 peak, and for the loader modes the share of step time
+spent waiting for data.
+
+    python benchmarks/train_throughput.py [--preset cpu|paper|both] [--configs ru_sidecar plain_wp]
+        [--modes synthetic cache] [--steps 30] [--data DIR] [--routes 6]
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import resource
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import torch
 from torch.utils.flop_counter import FlopCounterMode
@@ -23,6 +39,7 @@ from lit_modules.losses import compute_losses
 from lit_modules.models import build_model, privileged_inputs
 from lit_modules.presets import PRESETS, render
 
+MODES = ("synthetic", "cache", "jpeg")
 # Dense bf16 tensor-core peaks (TFLOP/s) by device-name fragment.
 BF16_PEAK_TFLOPS = {
     "H100": 989.0,
@@ -107,8 +124,50 @@ def step_fn(model, cfg, opt, batch, autocast):
     return step
 
 
+def _to(batch: dict, device) -> dict:
+    return {
+        g: (d if g == "meta" else {k: v.to(device, non_blocking=True) for k, v in d.items()})
+        for g, d in batch.items()
+    }
+
+
+def real_batches(data: dict, mode: str, bench: dict, batch_size: int, device):
+    """Batches of the preset's DataModule (``cache`` or ``jpeg``) on the benchmark data,
+    moved to ``device`` as Lightning does; yields ``(batch, seconds waited for it)``."""
+    from datamodules.datamodule import LMDriveDataModule
+
+    keys = ("image_size", "views", "history", "num_workers", "pin_memory", "sample_interval")
+    dm = LMDriveDataModule(
+        root=bench["root"],
+        labels_dir=bench["labels_dir"],
+        cache=mode == "cache",
+        cache_dir=bench["cache_dir"],
+        batch_size=batch_size,
+        split_ratio=(1.0, 0.0, 0.0),
+        **{k: data[k] for k in keys},
+    )
+    dm.setup("fit")
+    while True:
+        it = iter(dm.train_dataloader())
+        while True:
+            t0 = time.perf_counter()
+            try:
+                batch = _to(next(it), device)
+            except StopIteration:
+                break
+            if device.type == "cuda":
+                torch.cuda.synchronize()
+            yield batch, time.perf_counter() - t0
+
+
 def bench(
-    config_id: str, preset: str, steps: int, device: torch.device, batch_size: int | None
+    config_id: str,
+    preset: str,
+    steps: int,
+    device: torch.device,
+    batch_size: int | None,
+    mode: str = "synthetic",
+    bench_root: dict | None = None,
 ) -> dict:
     cfg, data = model_config(config_id, preset)
     b = batch_size or data["batch_size"]
@@ -118,32 +177,43 @@ def bench(
     autocast = (
         (lambda: torch.autocast("cuda", dtype=torch.bfloat16)) if bf16 else contextlib.nullcontext
     )
-    batch = synthetic_batch(cfg, b, device)
-    step = step_fn(model, cfg, opt, batch, autocast)
-    for _ in range(2):
-        step()
+    if mode == "synthetic":
+        fixed = synthetic_batch(cfg, b, device)
+        batches = iter(lambda: (fixed, 0.0), None)
+    else:
+        batches = real_batches(data, mode, bench_root, b, device)
+    # Warm-up: the loader's start-up and whatever its workers prefetched meanwhile.
+    warmup = 2 + (data["num_workers"] * 2 if mode != "synthetic" else 0)
+    for _ in range(warmup):
+        batch, _ = next(batches)
+        step_fn(model, cfg, opt, batch, autocast)()
     sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
     if device.type == "cuda":
         torch.cuda.reset_peak_memory_stats()
     sync()
+    waited = 0.0
     t0 = time.perf_counter()
     for _ in range(steps):
-        step()
+        batch, wait = next(batches)
+        waited += wait
+        step_fn(model, cfg, opt, batch, autocast)()
     sync()
     dt = (time.perf_counter() - t0) / steps
     res = {
         "config": config_id,
         "preset": preset,
+        "mode": mode,
         "batch": b,
         "precision": "bf16-mixed" if bf16 else "32-true",
         "params_m": sum(p.numel() for p in model.parameters()) / 1e6,
         "step_s": dt,
         "samples_per_s": b / dt,
+        "data_wait_fraction": waited / (dt * steps),
     }
     if device.type == "cuda":
         res["peak_mem_gib"] = torch.cuda.max_memory_allocated() / 2**30
         with FlopCounterMode(display=False) as counter:
-            step()
+            step_fn(model, cfg, opt, batch, autocast)()
         flops = counter.get_total_flops()
         res["tflops_per_step"] = flops / 1e12
         name = torch.cuda.get_device_name(0)
@@ -151,9 +221,38 @@ def bench(
         res["achieved_tflops"] = flops / dt / 1e12
         if peak:
             res["fraction_of_bf16_peak"] = res["achieved_tflops"] / peak
-    else:
-        res["peak_rss_gib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+    res["peak_rss_gib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
     return res
+
+
+def run_isolated(args, preset: str, cid: str, mode: str, bench_root: dict | None) -> dict:
+    """One (config, mode) in a fresh interpreter: its own peak memory, no shared caches."""
+    cmd = [sys.executable, __file__, "--one", json.dumps([preset, cid, mode, bench_root])]
+    cmd += ["--steps", str(args.steps)]
+    if args.batch_size:
+        cmd += ["--batch-size", str(args.batch_size)]
+    out = subprocess.run(cmd, capture_output=True, text=True)
+    if out.returncode != 0:
+        raise SystemExit(f"{preset} {cid} {mode} failed:\n{out.stderr[-2000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def line(r: dict) -> str:
+    mem = (
+        f"peak GPU memory {r['peak_mem_gib']:.2f} GiB"
+        if "peak_mem_gib" in r
+        else f"peak RSS {r['peak_rss_gib']:.2f} GiB"
+    )
+    text = (
+        f"{r['preset']:>5} {r['config']:<14} {r['mode']:<9} batch {r['batch']:>4} {r['precision']:<10} "
+        f"{r['params_m']:6.2f} M  {r['samples_per_s']:8.1f} samples/s  ({r['step_s'] * 1000:.0f} ms/step, "
+        f"{100 * r['data_wait_fraction']:.1f} % waiting for data)  {mem}"
+    )
+    if "achieved_tflops" in r:
+        text += f"  {r['achieved_tflops']:.1f} TFLOP/s"
+        if "fraction_of_bf16_peak" in r:
+            text += f" = {100 * r['fraction_of_bf16_peak']:.1f} % of bf16 peak"
+    return text
 
 
 def main() -> None:
@@ -162,10 +261,19 @@ def main() -> None:
     )
     p.add_argument("--preset", default="cpu", choices=["cpu", "paper", "both"])
     p.add_argument("--configs", nargs="+", default=["ru_sidecar", "plain_wp"])
-    p.add_argument("--steps", type=int, default=10)
+    p.add_argument("--modes", nargs="+", default=["synthetic", "cache"], choices=MODES)
+    p.add_argument("--steps", type=int, default=30)
     p.add_argument("--batch-size", type=int)
+    p.add_argument("--data", type=Path, help="an existing dataset root (read only)")
+    p.add_argument("--routes", type=int, default=6, help="routes for the loader modes")
+    p.add_argument("--one", help=argparse.SUPPRESS)
     args = p.parse_args()
     device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if args.one:
+        preset, cid, mode, bench_root = json.loads(args.one)
+        r = bench(cid, preset, args.steps, device, args.batch_size, mode, bench_root)
+        print(json.dumps(r))
+        return
     dev = (
         torch.cuda.get_device_name(0)
         if device.type == "cuda"
@@ -173,23 +281,31 @@ def main() -> None:
     )
     print(f"device: {dev}")
     presets = list(PRESETS) if args.preset == "both" else [args.preset]
+    real = [m for m in args.modes if m != "synthetic"]
     for preset in presets:
-        for cid in args.configs:
-            r = bench(cid, preset, args.steps, device, args.batch_size)
-            mem = (
-                f"peak GPU memory {r['peak_mem_gib']:.2f} GiB"
-                if "peak_mem_gib" in r
-                else f"peak RSS {r['peak_rss_gib']:.2f} GiB"
-            )
-            line = (
-                f"{preset:>5} {cid:<18} batch {r['batch']:>4} {r['precision']:<10} {r['params_m']:6.2f} M params  "
-                f"{r['samples_per_s']:8.1f} samples/s  ({r['step_s'] * 1000:.0f} ms/step)  {mem}"
-            )
-            if "achieved_tflops" in r:
-                line += f"  {r['achieved_tflops']:.1f} TFLOP/s"
-                if "fraction_of_bf16_peak" in r:
-                    line += f" = {100 * r['fraction_of_bf16_peak']:.1f} % of bf16 peak"
-            print(line)
+        with contextlib.ExitStack() as stack:
+            bench_root = None
+            if real:
+                from bench_data import bench_data
+
+                from datamodules.frame_cache.store import CacheKey
+
+                _, data = model_config(args.configs[0], preset)
+                key = CacheKey(tuple(data["image_size"]), tuple(data["views"]))
+                bd = stack.enter_context(bench_data(args.data, args.routes, 2, key))
+                bench_root = {
+                    "root": str(bd.root),
+                    "labels_dir": str(bd.labels_dir),
+                    "cache_dir": str(bd.cache_dir),
+                }
+            for cid in args.configs:
+                results = {m: run_isolated(args, preset, cid, m, bench_root) for m in args.modes}
+                for r in results.values():
+                    print(line(r), flush=True)
+                if "synthetic" in results:
+                    for m in real:
+                        ratio = results[m]["samples_per_s"] / results["synthetic"]["samples_per_s"]
+                        print(f"      {cid}: {m} loader / synthetic = {ratio:.2f}", flush=True)
 
 
 if __name__ == "__main__":

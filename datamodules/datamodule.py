@@ -8,15 +8,18 @@ from pathlib import Path
 
 import lightning as L
 import numpy as np
-import torch
 from torch.utils.data import DataLoader, Subset
 
 from datamodules.constants import HISTORY_STRIDE, H, T
 from datamodules.dataset import SampleRef, SidecarDataset, history_frames
 from datamodules.errors import DataError
+from datamodules.frame_cache.build import build_frame_cache, failed_routes
+from datamodules.frame_cache.store import CacheKey, RouteFrames, cache_dir, cache_status
 from datamodules.lmdrive.conventions import VIEWS
 from datamodules.lmdrive.reader import Route, RouteInfo, list_routes
+from datamodules.parallel import Engine
 from datamodules.samples import collate
+from datamodules.sampling import ShardedBatchSampler
 from datamodules.sidecar.build import SUMMARY_FILE, build_labels
 from datamodules.sidecar.generator import RouteLabelArrays, label_dir, label_status
 from datamodules.splits import PAPER_RATIO, SPLITS, SplitSpec, split_routes
@@ -72,6 +75,12 @@ class LMDriveDataModule(L.LightningDataModule):
         teacher_file: the teacher export for ``valid``/``shuffled``.
         sidecar_in_eval: deliver the sidecar group in val/test batches too (for the actor
             diagnostics; models only ever receive the inputs group).
+        cache: read images from the model-resolution frame cache (built in ``prepare_data``
+            when missing or stale) instead of decoding JPEGs on every step.
+        cache_dir: where the cache lives (default: inside each route).
+
+    Under DDP each rank loads its own shard of every split (:mod:`datamodules.sampling`):
+    run with ``trainer.use_distributed_sampler=false`` (``python -m lit_modules.fit`` sets it).
     """
 
     def __init__(
@@ -100,6 +109,8 @@ class LMDriveDataModule(L.LightningDataModule):
         teacher: str = "none",
         teacher_file: str | None = None,
         sidecar_in_eval: bool = True,
+        cache: bool = False,
+        cache_dir: str | None = None,
     ):
         super().__init__()
         if teacher not in TEACHER_MODES:
@@ -145,6 +156,8 @@ class LMDriveDataModule(L.LightningDataModule):
         self.teacher = teacher
         self.teacher_file = Path(teacher_file) if teacher_file else None
         self.sidecar_in_eval = sidecar_in_eval
+        self.cache_key = CacheKey(self.image_size, self.views) if cache else None
+        self.cache_root = Path(cache_dir) if cache_dir else None
         self.datasets: dict[str, SidecarDataset] = {}
         self.report: dict = {}
 
@@ -174,6 +187,20 @@ class LMDriveDataModule(L.LightningDataModule):
             infos = list_routes(self.root)
             if self._label_problems(infos):
                 build_labels(self.root, self.label_workers, self.labels_root, progress=True)
+        if self.cache_key is not None and self._cache_problems(list_routes(self.root)):
+            build_frame_cache(
+                self.root, self.cache_key, Engine(self.label_workers), self.cache_root
+            )
+
+    def _cache_problems(self, infos: list[RouteInfo]) -> dict[str, list[str]]:
+        skip = self._failed_routes() | failed_routes(self.root, self.cache_key, self.cache_root)
+        problems: dict[str, list[str]] = {}
+        for info in infos:
+            if info.name not in skip:
+                status = cache_status(Route(info), self.cache_key, self.cache_root)
+                if status != "ok":
+                    problems.setdefault(status, []).append(info.name)
+        return problems
 
     def _generate(self) -> None:
         import os
@@ -212,6 +239,9 @@ class LMDriveDataModule(L.LightningDataModule):
                 self.root,
             )
         failed = self._failed_routes()
+        if self.cache_key is not None:
+            self._check_cache(infos)
+            failed |= failed_routes(self.root, self.cache_key, self.cache_root)
         usable = [i for i in infos if i.name not in failed]
         if failed:
             log.warning(
@@ -227,16 +257,37 @@ class LMDriveDataModule(L.LightningDataModule):
             if ds is not None:
                 self.datasets[name] = ds
 
+    def _check_cache(self, infos: list[RouteInfo]) -> None:
+        problems = self._cache_problems(infos)
+        if problems:
+            detail = "; ".join(f"{len(v)} {k} (e.g. {v[0]})" for k, v in sorted(problems.items()))
+            w, h = self.image_size
+            raise DataError(
+                f"the {self.cache_key.name} frame cache is not usable: {detail}",
+                f"run: python -m datamodules cache {self.root} --image-size {w}x{h} "
+                f"--views {' '.join(self.views)}"
+                + (f" --cache-dir {self.cache_root}" if self.cache_root else "")
+                + " (fit builds it itself); stale shards were built with another resize filter",
+                self.root,
+            )
+
     def _dataset(self, name: str, infos: list[RouteInfo], teacher) -> SidecarDataset | None:
         if not infos:
             return None
         routes = [Route(i) for i in infos]
         labels = [RouteLabelArrays(label_dir(r.path, self.labels_root)) for r in routes]
+        frames = (
+            [RouteFrames(cache_dir(r.path, self.cache_key, self.cache_root)) for r in routes]
+            if self.cache_key is not None
+            else None
+        )
         refs: list[SampleRef] = []
         bad_frames = 0
         first = HISTORY_STRIDE * (self.history - 1)
         for ri, lab in enumerate(labels):
             ok = np.asarray(lab["frame_ok"])
+            if frames is not None:
+                ok = ok & frames[ri].frame_ok
             wmask = np.asarray(lab["waypoint_mask"])
             interval = self.sample_interval if name == "train" else self.eval_sample_interval
             for t in range(first, len(ok), interval):
@@ -262,6 +313,7 @@ class LMDriveDataModule(L.LightningDataModule):
             self.views,
             teacher=None,
             with_sidecar=(name == "train" or self.sidecar_in_eval),
+            frames=frames,
         )
         if teacher is not None and name == "train":
             ds.teacher = self._teacher_for(ds, teacher)
@@ -295,17 +347,24 @@ class LMDriveDataModule(L.LightningDataModule):
     # --- loaders ---------------------------------------------------------------------------
 
     def _loader(self, ds, batch_size: int, shuffle: bool) -> DataLoader:
-        generator = torch.Generator().manual_seed(self.seed) if shuffle else None
+        """Batches of this rank's shard (the whole split on one device)."""
+        trainer = self.trainer
+        sampler = ShardedBatchSampler(
+            len(ds),
+            batch_size,
+            shuffle=shuffle,
+            seed=self.seed,
+            rank=trainer.global_rank if trainer is not None else 0,
+            world_size=trainer.world_size if trainer is not None else 1,
+            even=shuffle,
+        )
         return DataLoader(
             ds,
-            batch_size=batch_size,
-            shuffle=shuffle,
-            generator=generator,
+            batch_sampler=sampler,
             num_workers=self.num_workers,
             pin_memory=self.pin_memory,
             collate_fn=collate,
             persistent_workers=self.num_workers > 0,
-            drop_last=False,
         )
 
     def _need(self, name: str) -> SidecarDataset:

@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import simplejpeg
 import torch
 from torch.utils.data import Dataset, get_worker_info
 
@@ -17,9 +16,11 @@ from datamodules.constants import (
     T_A,
     K,
 )
+from datamodules.frame_cache.store import RouteFrames
+from datamodules.images import decode_jpeg_into, load_frame_views, read_jpeg
 from datamodules.lmdrive.conventions import VIEWS
 from datamodules.lmdrive.reader import Route
-from datamodules.samples import build_inputs, collate, decode_image, fill_views, resize_view, to_chw
+from datamodules.samples import build_inputs, collate, fill_views, resize_view, to_chw
 from datamodules.sidecar.generator import RouteLabelArrays
 
 
@@ -32,47 +33,6 @@ class SampleRef:
 def history_frames(t: int, history: int, stride: int = HISTORY_STRIDE) -> list[int]:
     """Frames of the input history, oldest first (t - stride*(H-1), ..., t)."""
     return [t - stride * (history - 1 - h) for h in range(history)]
-
-
-def read_jpeg(path, size: tuple[int, int] | None = None) -> np.ndarray:
-    """Decode a JPEG to ``[h, w, 3]`` uint8 with libjpeg-turbo (simplejpeg), letting it scale
-    the DCT down to the smallest size at or above ``size = (w, h)``. A missing or corrupt
-    file is a :class:`DataError` naming it."""
-    try:
-        with open(path, "rb") as f:
-            data = f.read()
-        if size is None:
-            return simplejpeg.decode_jpeg(data, colorspace="RGB")
-        return simplejpeg.decode_jpeg(data, colorspace="RGB", min_width=size[0], min_height=size[1])
-    except (OSError, ValueError):
-        decode_image(path)  # raises the DataError that names the problem
-        raise
-
-
-def decode_jpeg_into(path, dst: np.ndarray, size: tuple[int, int]) -> bool:
-    """Decode straight into ``dst [h, w, 3]`` if the JPEG is exactly ``size``; False if not."""
-    try:
-        with open(path, "rb") as f:
-            data = f.read()
-        h, w, _, _ = simplejpeg.decode_jpeg_header(data)
-        if (w, h) != tuple(size):
-            return False
-        simplejpeg.decode_jpeg(data, colorspace="RGB", buffer=dst)
-        return True
-    except (OSError, ValueError):
-        decode_image(path)  # raises the DataError that names the problem
-        raise
-
-
-def load_frame_views(
-    route: Route, frame: int, views: tuple[str, ...], size: tuple[int, int]
-) -> list[np.ndarray]:
-    """The requested views of one frame, from the four view folders or ``rgb_full``."""
-    if route.views_mode == "views":
-        return [read_jpeg(route.image_file(v, frame), size) for v in views]
-    full = read_jpeg(route.image_file("front", frame), (size[0], size[1] * len(VIEWS)))
-    h = full.shape[0] // len(VIEWS)
-    return [full[VIEWS.index(v) * h : (VIEWS.index(v) + 1) * h] for v in views]
 
 
 class SidecarDataset(Dataset):
@@ -89,6 +49,7 @@ class SidecarDataset(Dataset):
         views: tuple[str, ...] = VIEWS,
         teacher: dict[str, np.ndarray] | None = None,
         with_sidecar: bool = True,
+        frames: list[RouteFrames] | None = None,
     ):
         self.routes = routes
         self.labels = labels
@@ -98,6 +59,7 @@ class SidecarDataset(Dataset):
         self.views = tuple(views)
         self.teacher = teacher
         self.with_sidecar = with_sidecar
+        self.frames = frames
 
     def __len__(self) -> int:
         return len(self.refs)
@@ -138,11 +100,17 @@ class SidecarDataset(Dataset):
         return batch
 
     def _decode_into(self, i: int, pixels: torch.Tensor, images: torch.Tensor) -> None:
-        """Decode a sample's views into its slot: straight into the buffer when the JPEG
-        already has the model's size, else decoded (DCT-scaled) and resized into it."""
+        """Fill a sample's slot: copied from the frame cache when there is one; else decoded
+        straight into the buffer when the JPEG already has the model's size, or decoded
+        (DCT-scaled) and resized into it."""
         ref = self.refs[i]
         route = self.routes[ref.route]
         w, h = self.image_size
+        if self.frames is not None:
+            cached = self.frames[ref.route].frames
+            for k, f in enumerate(history_frames(ref.frame, self.history)):
+                np.copyto(pixels[k].numpy(), cached[f])
+            return
         for k, f in enumerate(history_frames(ref.frame, self.history)):
             if route.views_mode == "views":
                 for v, view in enumerate(self.views):
@@ -157,7 +125,10 @@ class SidecarDataset(Dataset):
     def _sample(self, i: int, images: torch.Tensor | None, sidecar: bool = True) -> dict:
         ref = self.refs[i]
         route, lab, t = self.routes[ref.route], self.labels[ref.route], ref.frame
-        if images is None:
+        if images is None and self.frames is not None:
+            cached = self.frames[ref.route].frames[history_frames(t, self.history)]
+            images = torch.from_numpy(np.ascontiguousarray(cached)).permute(0, 1, 4, 2, 3)
+        elif images is None:
             images = [
                 load_frame_views(route, f, self.views, self.image_size)
                 for f in history_frames(t, self.history)

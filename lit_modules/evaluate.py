@@ -125,6 +125,7 @@ def evaluate(
             "the protocol evaluates it once (pass --force to replace it)"
         )
     dm = datamodule_from_run(run_cfg, root=data_root, eval_batch_size=batch_size)
+    dm.prepare_data()  # labels and frame cache of another --data-root, when missing
     dm.setup("test")
     rows: dict[str, list] = {f.name: [] for f in record_schema()}
     diag = {

@@ -29,6 +29,7 @@ def datamodule_from_run(run_config: str | dict | None, **overrides) -> LMDriveDa
     data = dict(cfg.get("data") or {})
     data.update({k: v for k, v in overrides.items() if v is not None})
     data["teacher"], data["teacher_file"] = "none", None
+    data["generate_preset"] = None  # rebuilding a run's data never simulates new routes
     return LMDriveDataModule(**data)
 
 
@@ -44,6 +45,7 @@ def export(
     dm = datamodule_from_run(entry.get("run_config"), root=data_root, eval_batch_size=batch_size)
     # The teacher covers every training sample: export with the training sample rule.
     dm.eval_sample_interval = dm.sample_interval
+    dm.prepare_data()
     dm.setup("fit")
     ids, split_col, wps = [], [], []
     for split in splits:

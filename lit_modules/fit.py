@@ -63,6 +63,8 @@ class LadderCLI(LightningCLI):
 
     def before_instantiate_classes(self) -> None:
         trainer = self.config["trainer"]
+        # The DataModule shards every split across ranks itself (no padding, no repeats).
+        trainer["use_distributed_sampler"] = False
         precision = str(trainer.get("precision"))
         if "bf16" in precision and not bf16_supported():
             print(

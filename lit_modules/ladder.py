@@ -1,25 +1,42 @@
-"""``python -m lit_modules.ladder --configs all --seeds 0 1 2 --preset cpu --data ROOT --out DIR``:
-the control ladder over seeds, with the paper's protocol.
+"""``python -m lit_modules.ladder --configs all --seeds 0 1 2 --preset cpu --data ROOT --out DIR
+[--ray [ADDRESS]]``: the control ladder over seeds, with the paper's protocol.
 
 Order: the simulator-state teacher (seed 0) first, then its export, then every other
 configuration and seed (teacher-aligned and shuffled-teacher rows last); each run's best
 checkpoint (by validation FDE) evaluates the test split exactly once; then the analysis
-writes ``DIR/results.json``. Runs are subprocesses of ``python -m lit_modules.fit`` under
-``DIR/runs/<config>/seed<s>``: a finished run is skipped, a run killed half-way resumes
-from its ``last.ckpt``. Arguments after ``--`` go to every ``fit`` call.
+(``python -m reports analyze``) writes ``DIR/results.json``. Runs are subprocesses of
+``python -m lit_modules.fit`` under ``DIR/runs/<config>/seed<s>``: a finished run is
+skipped, a run killed half-way resumes from its ``last.ckpt``. Arguments after ``--`` go
+to every ``fit`` call.
+
+With ``--ray`` every (config, seed) fit and its evaluation is one Ray task declaring the
+preset's CPUs and GPUs per run; the teacher's task runs first and the rows that need its
+export are submitted when it is done. A failed task is retried once, then reported. Every
+fit runs with ``OMP_NUM_THREADS`` set to its CPUs, locally and on Ray alike, so the two
+engines train the same weights and write the same records.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
+from datamodules.errors import DataError
 from lit_modules.evaluate import records_name
-from lit_modules.presets import ALL, LADDER, TEACHER_CONFIG, TEACHER_FILE, config_path
+from lit_modules.presets import (
+    ALL,
+    LADDER,
+    PRESETS,
+    TEACHER_CONFIG,
+    TEACHER_FILE,
+    config_path,
+)
 
 REFERENCES = ("ego_status", "const_vel")
 DONE = "DONE.json"
@@ -38,8 +55,40 @@ def needs_teacher(cid: str) -> bool:
     return ALL[cid][3] != "none"
 
 
+@dataclass(frozen=True)
+class Resources:
+    """What one fit declares: CPUs (also its ``OMP_NUM_THREADS``), GPUs and devices."""
+
+    cpus: int
+    gpus: float = 0.0
+    devices: int | None = None
+
+    @classmethod
+    def for_preset(cls, preset: str, cpus=None, gpus=None, devices=None) -> Resources:
+        r = PRESETS[preset]["resources"]
+        return cls(
+            int(cpus if cpus is not None else r["num_cpus"]),
+            float(gpus if gpus is not None else r["num_gpus"]),
+            devices,
+        )
+
+
+class RunFailed(RuntimeError):
+    """A fit or evaluation that did not finish (Ray retries the task once)."""
+
+
 class Ladder:
-    def __init__(self, configs, seeds, preset, data, out, fit_args, generate=None):
+    def __init__(
+        self,
+        configs,
+        seeds,
+        preset,
+        data,
+        out,
+        fit_args,
+        generate=None,
+        resources: Resources | None = None,
+    ):
         self.configs, self.seeds, self.preset = configs, seeds, preset
         self.data, self.out, self.fit_args, self.generate = (
             Path(data),
@@ -47,9 +96,13 @@ class Ladder:
             fit_args,
             generate,
         )
+        self.resources = resources or Resources.for_preset(preset)
         self.records = self.out / "records"
         self.teacher_file = self.out / TEACHER_FILE
         self.status: dict[tuple[str, int], str] = {}
+
+    def _env(self) -> dict[str, str]:
+        return {**os.environ, "OMP_NUM_THREADS": str(self.resources.cpus)}
 
     # --- one run ---------------------------------------------------------------------------
 
@@ -75,7 +128,9 @@ class Ladder:
         ]
         run.mkdir(parents=True, exist_ok=True)
         with open(run / "fit.log", "a") as log:
-            rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT).returncode
+            rc = subprocess.run(
+                cmd, stdout=log, stderr=subprocess.STDOUT, env=self._env()
+            ).returncode
         best = run / "checkpoints" / "best.ckpt"
         if rc != 0 or not best.exists():
             self.status[(cid, seed)] = f"failed (see {run / 'fit.log'})"
@@ -102,7 +157,7 @@ class Ladder:
                 cmd += ["--ckpt", ckpt]
             else:
                 cmd += ["--config", str(self._reference_config(cid, seed))]
-            rc = subprocess.run(cmd, capture_output=True, text=True)
+            rc = subprocess.run(cmd, capture_output=True, text=True, env=self._env())
             if rc.returncode != 0:
                 self.status[(cid, seed)] = f"evaluation failed: {rc.stderr.strip()[-300:]}"
                 return None
@@ -126,6 +181,8 @@ class Ladder:
         ]
         if self.generate:
             cmd += ["--data.generate_preset", self.generate]
+        if self.resources.devices:
+            cmd += ["--trainer.devices", str(self.resources.devices)]
         if needs_teacher(cid):
             cmd += ["--data.teacher_file", str(self.teacher_file)]
         return [*cmd, *self.fit_args]
@@ -156,64 +213,131 @@ class Ladder:
             ],
             capture_output=True,
             text=True,
+            env=self._env(),
         )
         return rc.returncode == 0
 
     # --- the ladder ------------------------------------------------------------------------
 
-    def run(self) -> int:
+    def run_one(self, cid: str, seed: int) -> str:
+        """Fit (unless parameter-free) and evaluate one (config, seed) on test; its status."""
+        ckpt = None
+        if cid != "const_vel":
+            info = self._fit(cid, seed)
+            if info is None:
+                return self.status[(cid, seed)]
+            ckpt = info["best"]
+        test_fde = self._evaluate(cid, seed, ckpt)
+        if test_fde is None:
+            return self.status[(cid, seed)]
+        val = json.loads((self.run_dir(cid, seed) / DONE).read_text())["val_fde"] if ckpt else None
+        return (
+            f"done val {val:.3f} test {test_fde:.3f}"
+            if val is not None
+            else f"done test {test_fde:.3f}"
+        )
+
+    def teacher(self) -> bool:
+        """Train the simulator-state teacher (first seed) and export it; True when ready."""
+        info = self._fit(TEACHER_CONFIG, self.seeds[0])
+        ok = info is not None and self._export(info)
+        self.status[(TEACHER_CONFIG, self.seeds[0])] = (
+            "done (teacher, exported)" if ok else "teacher failed"
+        )
+        if not ok:
+            print(
+                f"teacher training or export failed (see {self.run_dir(TEACHER_CONFIG, self.seeds[0]) / 'fit.log'})"
+            )
+        return ok
+
+    def order(self) -> list[tuple[str, int]]:
+        first = [c for c in self.configs if not needs_teacher(c)]
+        return [
+            (c, s)
+            for c in first + [c for c in self.configs if needs_teacher(c)]
+            for s in self.seeds
+        ]
+
+    def run(self, ray: str | None = None) -> int:
         t0 = time.time()
         for c in self.configs:
             for s in self.seeds:
                 self.status[(c, s)] = "pending"
-        teacher_ok = True
-        if any(needs_teacher(c) for c in self.configs):
-            teacher = self._fit(TEACHER_CONFIG, self.seeds[0])
-            teacher_ok = teacher is not None and self._export(teacher)
-            if teacher_ok:
-                self.status[(TEACHER_CONFIG, self.seeds[0])] = "done (teacher, exported)"
-            if not teacher_ok:
-                print(
-                    f"teacher training or export failed (see {self.run_dir(TEACHER_CONFIG, self.seeds[0]) / 'fit.log'})"
-                )
-        order = [c for c in self.configs if not needs_teacher(c)] + [
-            c for c in self.configs if needs_teacher(c)
-        ]
-        for cid in order:
-            for seed in self.seeds:
-                if needs_teacher(cid) and not teacher_ok:
-                    self.status[(cid, seed)] = "skipped (no teacher)"
-                    continue
-                ckpt = None
-                if cid != "const_vel":
-                    info = self._fit(cid, seed)
-                    if info is None:
-                        continue
-                    ckpt = info["best"]
-                test_fde = self._evaluate(cid, seed, ckpt)
-                if test_fde is not None:
-                    val = (
-                        json.loads((self.run_dir(cid, seed) / DONE).read_text())["val_fde"]
-                        if ckpt
-                        else None
-                    )
-                    self.status[(cid, seed)] = (
-                        f"done val {val:.3f} test {test_fde:.3f}"
-                        if val is not None
-                        else f"done test {test_fde:.3f}"
-                    )
-                self.print_table()
+        if ray:
+            self._run_ray(ray)
+        else:
+            self._run_local()
         failed = [k for k, v in self.status.items() if not v.startswith("done")]
-        try:
-            from reports.analysis import analyze, write_results
-
-            write_results(analyze(self.records), self.out / "results.json")
+        rc = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "reports",
+                "analyze",
+                "--records",
+                str(self.records),
+                "--out",
+                str(self.out / "results.json"),
+            ],
+            capture_output=True,
+            text=True,
+        )
+        if rc.returncode == 0:
             print(f"analysis written to {self.out / 'results.json'}")
-        except Exception as exc:  # the analysis names what is wrong with the records
-            print(f"analysis not written: {exc}")
+        else:  # the analysis names what is wrong with the records
+            print(f"analysis not written: {rc.stderr.strip()[-500:]}")
             failed.append(("analysis", -1))
         print(f"ladder finished in {(time.time() - t0) / 60:.1f} min; {len(failed)} problems")
         return 1 if failed else 0
+
+    def _run_local(self) -> None:
+        teacher_ok = True
+        if any(needs_teacher(c) for c in self.configs):
+            teacher_ok = self.teacher()
+        for cid, seed in self.order():
+            if needs_teacher(cid) and not teacher_ok:
+                self.status[(cid, seed)] = "skipped (no teacher)"
+                continue
+            self.status[(cid, seed)] = self.run_one(cid, seed)
+            self.print_table()
+
+    def _run_ray(self, address: str) -> None:
+        from datamodules.parallel import init_ray
+
+        ray = init_ray(address)
+        r = self.resources
+        gpus = r.gpus * (r.devices or 1)
+        opts = {"num_cpus": r.cpus, "num_gpus": gpus, "max_retries": 1, "retry_exceptions": True}
+        task = ray.remote(_ray_run_one).options(**opts)
+        pending = {}
+        waiting = []
+        for cid, seed in self.order():
+            if needs_teacher(cid):
+                waiting.append((cid, seed))
+            else:
+                pending[task.remote(self, cid, seed)] = (cid, seed)
+                self.status[(cid, seed)] = "submitted"
+        if waiting:
+            teacher = ray.remote(_ray_teacher).options(**opts).remote(self)
+            pending[teacher] = (TEACHER_CONFIG, self.seeds[0])
+        self.print_table()
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            key = pending.pop(done[0])
+            try:
+                self.status[key] = ray.get(done[0])
+            except Exception as exc:  # failed twice: its own status, or Ray's error
+                self.status[key] = str(getattr(exc, "cause", exc))[-300:]
+            if key == (TEACHER_CONFIG, self.seeds[0]) and waiting:
+                ok = self.status[key].startswith("done")
+                for cid, seed in waiting:
+                    if ok:
+                        pending[task.remote(self, cid, seed)] = (cid, seed)
+                        self.status[(cid, seed)] = "submitted"
+                    else:
+                        self.status[(cid, seed)] = "skipped (no teacher)"
+                waiting = []
+            self.print_table()
 
     def print_table(self) -> None:
         width = max(len(c) for c in self.configs) + 2
@@ -223,6 +347,19 @@ class Ladder:
                 f"{c:<{width}}" + "".join(f"{self.status.get((c, s), ''):<33}" for s in self.seeds)
             )
         print("\n".join(lines), flush=True)
+
+
+def _ray_run_one(ladder: Ladder, cid: str, seed: int) -> str:
+    status = ladder.run_one(cid, seed)
+    if not status.startswith("done"):
+        raise RunFailed(status)
+    return status
+
+
+def _ray_teacher(ladder: Ladder) -> str:
+    if not ladder.teacher():
+        raise RunFailed(ladder.status[(TEACHER_CONFIG, ladder.seeds[0])])
+    return ladder.status[(TEACHER_CONFIG, ladder.seeds[0])]
 
 
 def _best_val_fde(run: Path) -> float | None:
@@ -248,6 +385,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--generate", help="embedded preset to generate at --data when it holds no dataset"
     )
+    p.add_argument(
+        "--ray",
+        nargs="?",
+        const="local",
+        metavar="ADDRESS",
+        help="run every fit as a Ray task: 'auto', a cluster address, or none for a local cluster",
+    )
+    p.add_argument("--cpus-per-run", type=int, help="CPUs per fit (default: the preset's)")
+    p.add_argument(
+        "--gpus-per-run", type=float, help="GPUs per device of a fit (default: the preset's)"
+    )
+    p.add_argument("--devices", type=int, help="devices per fit (DDP when > 1): --trainer.devices")
     args = p.parse_args(argv)
     ladder = Ladder(
         resolve_configs(args.configs),
@@ -257,8 +406,13 @@ def main(argv: list[str] | None = None) -> int:
         args.out,
         fit_args,
         args.generate,
+        Resources.for_preset(args.preset, args.cpus_per_run, args.gpus_per_run, args.devices),
     )
-    return ladder.run()
+    try:
+        return ladder.run(args.ray)
+    except DataError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -111,6 +111,8 @@ PRESETS = {
             "subset_val_every_n_steps": 2000,
             "early_stop_patience": 4,
         },
+        # What one fit declares to the ladder's Ray scheduler (per device).
+        "resources": {"num_cpus": 8, "num_gpus": 1},
     },
     "cpu": {
         "encoder": {"backbone": "mobilenetv3_small_050"},
@@ -145,6 +147,7 @@ PRESETS = {
             "subset_val_every_n_steps": 200,
             "early_stop_patience": 3,
         },
+        "resources": {"num_cpus": 2, "num_gpus": 0},
     },
 }
 
@@ -185,6 +188,8 @@ def render(config_id: str, preset: str, seed: int = 0) -> dict:
         if teacher != "none"
         else None,
         "sidecar_in_eval": True,
+        "cache": True,
+        "cache_dir": None,
     }
     return {
         "seed_everything": seed,

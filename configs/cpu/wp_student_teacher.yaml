@@ -71,6 +71,8 @@ data:
   teacher: valid
   teacher_file: runs/cpu/sim_state/teacher.parquet
   sidecar_in_eval: true
+  cache: true
+  cache_dir: null
 run:
   checkpoint_every_n_steps: 400
   subset_val_every_n_steps: 200

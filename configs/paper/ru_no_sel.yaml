@@ -71,6 +71,8 @@ data:
   teacher: none
   teacher_file: null
   sidecar_in_eval: true
+  cache: true
+  cache_dir: null
 run:
   checkpoint_every_n_steps: 1000
   subset_val_every_n_steps: 2000

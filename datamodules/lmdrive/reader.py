@@ -103,7 +103,10 @@ def list_routes(root: Path | str) -> list[RouteInfo]:
                 )
             entries.append((root / parts[0].rstrip("/"), int(parts[1])))
     else:
-        for path in sorted(p for p in root.iterdir() if (p / "measurements").is_dir()):
+        # Hidden folders are routes still being written (the simulator's ``.tmp-*``).
+        for path in sorted(
+            p for p in root.iterdir() if not p.name.startswith(".") and (p / "measurements").is_dir()
+        ):
             entries.append((path, None))
     routes = []
     for path, frames in entries:

@@ -14,7 +14,6 @@ Rules for bad input (also in the README):
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 import time
 from collections import Counter
 from dataclasses import dataclass
@@ -22,7 +21,9 @@ from pathlib import Path
 
 from datamodules.constants import generator_hash
 from datamodules.errors import DataError
+from datamodules.files import atomic_write_text
 from datamodules.lmdrive.reader import Route, RouteInfo, list_routes
+from datamodules.parallel import Engine, map_jobs
 from datamodules.sidecar.generator import build_route_labels, label_dir, label_status, read_header
 
 SUMMARY_FILE = "labels_summary.json"
@@ -62,14 +63,13 @@ def build_labels(
     labels_root: Path | None = None,
     force: bool = False,
     progress: bool = True,
+    ray: str | None = None,
 ) -> dict:
-    """Build (or bring up to date) the labels of every route under ``root``."""
+    """Build (or bring up to date) the labels of every route under ``root``, with ``workers``
+    local processes or as Ray tasks (``ray``: an address, ``auto`` or ``local``)."""
     from tqdm import tqdm
 
-    if workers < 1:
-        raise DataError(
-            f"--workers must be at least 1, got {workers}", "pass --workers N with N >= 1"
-        )
+    engine = Engine(workers, ray)
     routes = list_routes(root)
     if labels_root is not None:
         labels_root.mkdir(parents=True, exist_ok=True)
@@ -77,15 +77,11 @@ def build_labels(
     results: list[dict] = []
     t0 = time.perf_counter()
     bar = tqdm(total=len(jobs), desc="build-labels", unit="route", disable=not progress)
-    if workers == 1:
-        for job in jobs:
-            results.append(_run(job))
-            bar.update(1)
-    else:
-        with mp.get_context("spawn").Pool(workers) as pool:
-            for res in pool.imap_unordered(_run, jobs):
-                results.append(res)
-                bar.update(1)
+    for res in map_jobs(_run, jobs, engine):
+        if "job" in res:  # a Ray task that failed twice
+            res = {"route": res.pop("job").info.name, **res, "frames": 0}
+        results.append(res)
+        bar.update(1)
     bar.close()
     seconds = time.perf_counter() - t0
     results.sort(key=lambda r: r["route"])
@@ -102,6 +98,7 @@ def build_labels(
         "root": str(root),
         "labels_root": str(labels_root) if labels_root else None,
         "generator_hash": generator_hash(),
+        "engine": engine.label,
         "routes": len(results),
         "status": dict(sorted(status.items())),
         "frames_labelled": built_frames,
@@ -120,8 +117,5 @@ def build_labels(
         if stats["selected"]
         else None,
     }
-    target = (labels_root or root) / SUMMARY_FILE
-    tmp = target.with_name(f".{target.name}.tmp")
-    tmp.write_text(json.dumps(summary, indent=2) + "\n")
-    tmp.replace(target)
+    atomic_write_text((labels_root or root) / SUMMARY_FILE, json.dumps(summary, indent=2) + "\n")
     return summary

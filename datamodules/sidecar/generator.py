@@ -13,7 +13,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,6 +32,7 @@ from datamodules.constants import (
     generator_hash,
 )
 from datamodules.errors import DataError
+from datamodules.files import atomic_directory
 from datamodules.lmdrive.reader import EgoFrameActors, Route, actors_in_ego_frame, ego_track
 from datamodules.sidecar.image_labels import mask_boxes, project_boxes
 from datamodules.sidecar.relevance import COMPONENTS, relevance
@@ -319,15 +319,10 @@ def _cat(parts: list[np.ndarray], tail: tuple, dtype) -> np.ndarray:
 
 
 def write_labels(folder: Path, arrays: dict[str, np.ndarray], header: dict) -> None:
-    tmp = folder.with_name(f".{folder.name}.tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
-    for name, arr in arrays.items():
-        np.save(tmp / f"{name}.npy", arr)
-    (tmp / HEADER).write_text(json.dumps(header, indent=1))
-    if folder.exists():
-        shutil.rmtree(folder)
-    tmp.rename(folder)
+    with atomic_directory(folder) as tmp:
+        for name, arr in arrays.items():
+            np.save(tmp / f"{name}.npy", arr)
+        (tmp / HEADER).write_text(json.dumps(header, indent=1))
 
 
 def read_header(folder: Path) -> dict | None:

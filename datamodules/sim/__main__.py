@@ -7,17 +7,10 @@ import json
 import sys
 from pathlib import Path
 
+from datamodules.cli import add_engine_arguments, image_size
 from datamodules.sim.errors import SimError
 from datamodules.sim.presets import PRESETS, get_preset
 from datamodules.sim.towns import TOWNS
-
-
-def _resolution(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WxH such as 256x192, got {text!r}") from None
-    return w, h
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -30,14 +23,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     gen.add_argument("--routes", type=int, help="number of routes (default: the preset's)")
     gen.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
-    gen.add_argument("--workers", type=int, default=1, help="parallel worker processes (default 1)")
+    add_engine_arguments(gen)
     gen.add_argument(
         "--towns",
         nargs="+",
         help=f"town presets: {', '.join(f'{t.name}/{t.town_id}' for t in TOWNS)}",
     )
     gen.add_argument("--weathers", nargs="+", type=int, help="weather ids (default: the preset's)")
-    gen.add_argument("--resolution", type=_resolution, help="per-view WxH (default: the preset's)")
+    gen.add_argument("--resolution", type=image_size, help="per-view WxH (default: the preset's)")
     gen.add_argument("--no-masks", action="store_true", help="skip the per-view instance-id masks")
     gen.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
@@ -55,7 +48,9 @@ def main(argv: list[str] | None = None) -> int:
             resolution=args.resolution,
             masks=False if args.no_masks else None,
         )
-        summary = generate(args.out, preset, args.seed, args.workers, progress=not args.quiet)
+        summary = generate(
+            args.out, preset, args.seed, args.workers, progress=not args.quiet, ray=args.ray
+        )
     except SimError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

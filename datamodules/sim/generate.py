@@ -9,7 +9,6 @@ Finished routes are skipped when the same command runs again.
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 import os
 import random
 import shutil
@@ -20,6 +19,7 @@ from collections import Counter
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from datamodules.files import atomic_write_text
 from datamodules.lmdrive.conventions import (
     ACTOR_RADIUS_M,
     CYCLIST_RULE,
@@ -27,6 +27,7 @@ from datamodules.lmdrive.conventions import (
     MIN_ROUTE_FRAMES,
     rig_as_json,
 )
+from datamodules.parallel import Engine, map_jobs
 from datamodules.provenance import git_revision
 from datamodules.sim.demand import Densities
 from datamodules.sim.episode import EpisodeRunner, EpisodeSpec, TownNetwork
@@ -273,18 +274,12 @@ def write_index(out: Path) -> int:
         frames = len(list((route / "measurements").glob("*.json")))
         if frames >= MIN_ROUTE_FRAMES:
             lines.append(f"{route.name}/ {frames}\n")
-    _atomic_write(out / INDEX_FILE, "".join(lines))
+    atomic_write_text(out / INDEX_FILE, "".join(lines))
     return len(lines)
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
-
-
 def summarize(
-    results: list[dict], preset: DatasetPreset, seed: int, seconds: float, workers: int
+    results: list[dict], preset: DatasetPreset, seed: int, seconds: float, engine: str
 ) -> dict:
     kept = [r for r in results if r.get("kept")]
     frames = sum(r["frames"] for r in kept)
@@ -307,10 +302,15 @@ def summarize(
     return {
         "preset": preset.name,
         "seed": seed,
-        "workers": workers,
+        "engine": engine,
         "routes_requested": len(results),
         "routes_kept": len(kept),
         "routes_failed": len(results) - len(kept),
+        "failed_jobs": [
+            {"route_index": r["job"].index, "error": r["error"]}
+            for r in results
+            if r.get("status") == "failed"
+        ],
         "routes_skipped_existing": sum(1 for r in kept if r.get("skipped")),
         "discarded_attempts": dict(sorted(discarded.items())),
         "frames": frames,
@@ -336,17 +336,26 @@ def summarize(
 
 
 def generate(
-    out: Path, preset: DatasetPreset, seed: int, workers: int = 1, progress: bool = True
+    out: Path,
+    preset: DatasetPreset,
+    seed: int,
+    workers: int = 1,
+    progress: bool = True,
+    ray: str | None = None,
 ) -> dict:
-    """Generate ``preset.routes`` routes into ``out``; returns the summary (also written there)."""
+    """Generate ``preset.routes`` routes into ``out`` with ``workers`` local processes or as
+    Ray tasks (``ray``: an address, ``auto`` or ``local``); returns the summary (also written
+    there). A route is a function of (seed, index, preset) only: every engine writes the
+    same bytes."""
     from tqdm import tqdm
 
+    from datamodules.errors import DataError
     from datamodules.sim.renderer import create_context
 
-    if workers < 1:
-        raise SimError(
-            f"--workers must be at least 1, got {workers}", "pass --workers N with N >= 1"
-        )
+    try:
+        engine = Engine(workers, ray)
+    except DataError as exc:
+        raise SimError(exc.problem, exc.fix) from None
     out = Path(out)
     create_context().release()
     for name in preset.towns:
@@ -358,16 +367,11 @@ def generate(
     t0 = time.perf_counter()
     bar = tqdm(total=len(jobs), desc=f"generate {preset.name}", unit="route", disable=not progress)
     try:
-        if workers == 1:
-            for job in jobs:
-                results.append(run_route(job))
-                _progress(bar, results)
-        else:
-            ctx = mp.get_context("spawn")
-            with ctx.Pool(workers, initializer=_init_worker) as pool:
-                for res in pool.imap_unordered(run_route, jobs):
-                    results.append(res)
-                    _progress(bar, results)
+        for res in map_jobs(run_route, jobs, engine, initializer=_init_worker):
+            results.append(res)
+            _progress(bar, results)
+    except DataError as exc:
+        raise SimError(exc.problem, exc.fix) from None
     except BaseException:
         _clean_partial(out)
         raise
@@ -375,8 +379,8 @@ def generate(
         bar.close()
     seconds = time.perf_counter() - t0
     write_index(out)
-    summary = summarize(results, preset, seed, seconds, workers)
-    _atomic_write(out / SUMMARY_FILE, json.dumps(summary, indent=2) + "\n")
+    summary = summarize(results, preset, seed, seconds, engine.label)
+    atomic_write_text(out / SUMMARY_FILE, json.dumps(summary, indent=2) + "\n")
     return summary
 
 

@@ -1,0 +1,104 @@
+"""One way to run independent per-route jobs: in this process, a local process pool, or Ray.
+
+Generation, the label build and the frame cache all map a pure function over routes; the
+result of a route never depends on where it ran, so the three engines give byte-identical
+outputs. Ray (``pip install -e .[cluster]``) is the engine past one machine: each job is a
+task with declared CPUs, retried once when it fails, then reported as failed.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+from datamodules.errors import DataError
+
+LOCAL_RAY = "local"  # ``--ray`` without an address: start a local cluster
+RAY_RETRIES = 1
+
+
+@dataclass(frozen=True)
+class Engine:
+    """Where jobs run: ``workers`` local processes, or Ray at ``ray`` (an address, ``auto``
+    or :data:`LOCAL_RAY`) with ``cpus_per_job`` CPUs per task."""
+
+    workers: int = 1
+    ray: str | None = None
+    cpus_per_job: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.workers < 1:
+            raise DataError(
+                f"--workers must be at least 1, got {self.workers}", "pass --workers N with N >= 1"
+            )
+
+    @property
+    def label(self) -> str:
+        if self.ray:
+            return f"ray ({self.ray})"
+        return f"{self.workers} worker{'s' if self.workers > 1 else ''}"
+
+
+def init_ray(address: str, num_cpus: int | None = None):
+    """Connect to (or start) a Ray cluster; a clear error when Ray is not installed."""
+    try:
+        import ray
+    except ImportError:
+        raise DataError(
+            "--ray needs Ray, which is not installed",
+            "pip install -e '.[cluster]' (or run without --ray)",
+        ) from None
+    if not ray.is_initialized():
+        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+        if address == LOCAL_RAY:
+            kwargs["num_cpus"] = num_cpus or os.cpu_count()
+        else:
+            kwargs["address"] = address
+        ray.init(**kwargs)
+    return ray
+
+
+def map_jobs(
+    fn: Callable[[Any], dict],
+    jobs: Iterable[Any],
+    engine: Engine,
+    initializer: Callable[[], None] | None = None,
+) -> Iterator[dict]:
+    """Results of ``fn(job)`` in completion order. A job whose Ray task still fails after
+    its retry yields ``{"status": "failed", "error": ..., "job": job}``."""
+    jobs = list(jobs)
+    if engine.ray:
+        yield from _ray_map(fn, jobs, engine, initializer)
+    elif engine.workers == 1 or len(jobs) <= 1:
+        if initializer is not None:
+            initializer()
+        for job in jobs:
+            yield fn(job)
+    else:
+        with mp.get_context("spawn").Pool(engine.workers, initializer=initializer) as pool:
+            yield from pool.imap_unordered(fn, jobs)
+
+
+def _call(fn: Callable[[Any], dict], job: Any, initializer: Callable[[], None] | None) -> dict:
+    if initializer is not None:
+        initializer()
+    return fn(job)
+
+
+def _ray_map(fn, jobs: list, engine: Engine, initializer) -> Iterator[dict]:
+    ray = init_ray(engine.ray, num_cpus=engine.workers if engine.workers > 1 else None)
+    task = ray.remote(_call).options(
+        num_cpus=engine.cpus_per_job, max_retries=RAY_RETRIES, retry_exceptions=True
+    )
+    pending = {task.remote(fn, job, initializer): job for job in jobs}
+    while pending:
+        done, _ = ray.wait(list(pending), num_returns=1)
+        ref = done[0]
+        job = pending.pop(ref)
+        try:
+            yield ray.get(ref)
+        except Exception as exc:  # the task's own error, after its retry
+            yield {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "job": job}
