@@ -67,14 +67,13 @@ def map_jobs(
     engine: Engine,
     initializer: Callable[[], None] | None = None,
 ) -> Iterator[dict]:
-    """Results of ``fn(job)`` in completion order. A job whose Ray task still fails after
-    its retry yields ``{"status": "failed", "error": ..., "job": job}``."""
+    """Results of ``fn(job)`` in completion order. ``initializer`` prepares each worker
+    process (never this one). A job whose Ray task still fails after its retry yields
+    ``{"status": "failed", "error": ..., "job": job}``."""
     jobs = list(jobs)
     if engine.ray:
         yield from _ray_map(fn, jobs, engine, initializer)
     elif engine.workers == 1 or len(jobs) <= 1:
-        if initializer is not None:
-            initializer()
         for job in jobs:
             yield fn(job)
     else:

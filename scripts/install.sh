@@ -2,7 +2,7 @@
 # Install everything RU-sidecar needs on a Debian/Ubuntu machine (run as root, or with sudo):
 # Mesa's EGL for headless rendering, Chromium for the dashboard's browser test, Python's venv
 # module if missing, and a virtual environment in .venv holding the project with its runtime
-# and dev dependencies.
+# and dev dependencies. EXTRAS=dev,cluster adds Ray (the engine past one machine).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -28,5 +28,5 @@ fi
 
 [ -x .venv/bin/python ] || "$PYTHON" -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
-.venv/bin/python -m pip install -q -e ".[dev]"
+.venv/bin/python -m pip install -q -e ".[${EXTRAS:-dev}]"
 echo "installed into $(pwd)/.venv"

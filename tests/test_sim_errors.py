@@ -102,3 +102,16 @@ def test_sumo_refusing_the_network_is_a_sim_error(tmp_path):
     with pytest.raises(SimError) as info:
         start_sumo(bad, tmp_path, seed=0, densities=Densities(10.0, 0.0, 0.0), end_s=10.0)
     assert "fix:" in str(info.value)
+
+
+def test_a_gl_context_then_torch_in_one_process():
+    """Mesa's LLVM loaded before Triton's used to crash the process at torch's first
+    compile-stack import (as in closed-loop driving or a fit that generates its data)."""
+    code = (
+        "from datamodules.sim.renderer import create_context\n"
+        "create_context().release()\n"
+        "import torch._dynamo\n"
+        "print('alive')\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0 and "alive" in proc.stdout, proc.stderr[-2000:]

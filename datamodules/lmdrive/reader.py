@@ -105,7 +105,9 @@ def list_routes(root: Path | str) -> list[RouteInfo]:
     else:
         # Hidden folders are routes still being written (the simulator's ``.tmp-*``).
         for path in sorted(
-            p for p in root.iterdir() if not p.name.startswith(".") and (p / "measurements").is_dir()
+            p
+            for p in root.iterdir()
+            if not p.name.startswith(".") and (p / "measurements").is_dir()
         ):
             entries.append((path, None))
     routes = []

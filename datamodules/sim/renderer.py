@@ -237,9 +237,22 @@ void main() {
 """
 
 
+def _load_triton_first() -> None:
+    """Mesa's llvmpipe and Triton (which torch imports lazily) each carry their own LLVM;
+    once Mesa's is loaded, importing Triton's extension crashes the process. Loaded in the
+    other order both work, so a process that may later train or serve a model loads
+    Triton (when installed) before its first GL context."""
+    import importlib.util
+
+    if importlib.util.find_spec("triton") is not None:
+        import triton  # noqa: F401
+
+
 def create_context():
     """A standalone EGL context; ``RU_SIDECAR_EGL`` may name the libEGL to load."""
     import moderngl
+
+    _load_triton_first()
 
     libegl = os.environ.get("RU_SIDECAR_EGL")
     kwargs = {"backend": "egl"}
