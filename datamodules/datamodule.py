@@ -78,6 +78,9 @@ class LMDriveDataModule(L.LightningDataModule):
         cache: read images from the model-resolution frame cache (built in ``prepare_data``
             when missing or stale) instead of decoding JPEGs on every step.
         cache_dir: where the cache lives (default: inside each route).
+        images: read the camera images; off for models that never look at them, whose
+            batches then carry black images of the contract's shape (no decoding, no copy).
+            The sample set is the same either way.
 
     Under DDP each rank loads its own shard of every split (:mod:`datamodules.sampling`):
     run with ``trainer.use_distributed_sampler=false`` (``python -m lit_modules.fit`` sets it).
@@ -111,6 +114,7 @@ class LMDriveDataModule(L.LightningDataModule):
         sidecar_in_eval: bool = True,
         cache: bool = False,
         cache_dir: str | None = None,
+        images: bool = True,
     ):
         super().__init__()
         if teacher not in TEACHER_MODES:
@@ -158,6 +162,7 @@ class LMDriveDataModule(L.LightningDataModule):
         self.sidecar_in_eval = sidecar_in_eval
         self.cache_key = CacheKey(self.image_size, self.views) if cache else None
         self.cache_root = Path(cache_dir) if cache_dir else None
+        self.images = images
         self.datasets: dict[str, SidecarDataset] = {}
         self.report: dict = {}
 
@@ -314,6 +319,7 @@ class LMDriveDataModule(L.LightningDataModule):
             teacher=None,
             with_sidecar=(name == "train" or self.sidecar_in_eval),
             frames=frames,
+            images=self.images,
         )
         if teacher is not None and name == "train":
             ds.teacher = self._teacher_for(ds, teacher)

@@ -50,6 +50,7 @@ class SidecarDataset(Dataset):
         teacher: dict[str, np.ndarray] | None = None,
         with_sidecar: bool = True,
         frames: list[RouteFrames] | None = None,
+        images: bool = True,
     ):
         self.routes = routes
         self.labels = labels
@@ -60,6 +61,7 @@ class SidecarDataset(Dataset):
         self.teacher = teacher
         self.with_sidecar = with_sidecar
         self.frames = frames
+        self.images = images
 
     def __len__(self) -> int:
         return len(self.refs)
@@ -77,13 +79,17 @@ class SidecarDataset(Dataset):
         The tensor has the contract's shape ``[B, H, V, 3, h, w]`` but channels-last memory
         (each pixel's RGB adjacent, as decoders write them, and as ``channels_last``
         convolutions read them), allocated in shared memory inside loader workers: no
-        per-sample copies, no channel transposition, no collate copy of the images.
+        per-sample copies, no channel transposition, no collate copy of the images. Without
+        ``images`` (models that never look at the cameras) it is one zero broadcast to that
+        shape: nothing is read or decoded.
         """
         w, h = self.image_size
-        pixels = _batch_buffer((len(indices), self.history, len(self.views), h, w, 3))
+        shape = (len(indices), self.history, len(self.views), h, w, 3)
+        pixels = _batch_buffer(shape) if self.images else _blank(shape)
         images = pixels.permute(0, 1, 2, 5, 3, 4)
         for j, i in enumerate(indices):
-            self._decode_into(i, pixels[j], images[j])
+            if self.images:
+                self._decode_into(i, pixels[j], images[j])
         samples = [self._sample(i, images[j], sidecar=False) for j, i in enumerate(indices)]
         for s in samples:
             del s["inputs"]["images"]  # already in the batch tensor
@@ -125,7 +131,10 @@ class SidecarDataset(Dataset):
     def _sample(self, i: int, images: torch.Tensor | None, sidecar: bool = True) -> dict:
         ref = self.refs[i]
         route, lab, t = self.routes[ref.route], self.labels[ref.route], ref.frame
-        if images is None and self.frames is not None:
+        if images is None and not self.images:
+            images = _blank((self.history, len(self.views), *self.image_size[::-1], 3))
+            images = images.permute(0, 1, 4, 2, 3)
+        elif images is None and self.frames is not None:
             cached = self.frames[ref.route].frames[history_frames(t, self.history)]
             images = torch.from_numpy(np.ascontiguousarray(cached)).permute(0, 1, 4, 2, 3)
         elif images is None:
@@ -164,6 +173,11 @@ class SidecarDataset(Dataset):
             "frame": t,
         }
         return sample
+
+
+def _blank(shape: tuple[int, ...]) -> torch.Tensor:
+    """Black images of ``shape`` backed by a single byte (stride 0 everywhere)."""
+    return torch.zeros((), dtype=torch.uint8).expand(shape)
 
 
 def _batch_buffer(shape: tuple[int, ...]) -> torch.Tensor:

@@ -21,6 +21,7 @@ from datamodules.datamodule import LMDriveDataModule
 from datamodules.errors import DataError
 from lit_modules.checkpoint import load_module
 from lit_modules.config import ConfigError
+from lit_modules.models import looks_at_cameras
 
 
 def datamodule_from_run(run_config: str | dict | None, **overrides) -> LMDriveDataModule:
@@ -30,6 +31,9 @@ def datamodule_from_run(run_config: str | dict | None, **overrides) -> LMDriveDa
     data.update({k: v for k, v in overrides.items() if v is not None})
     data["teacher"], data["teacher_file"] = "none", None
     data["generate_preset"] = None  # rebuilding a run's data never simulates new routes
+    interface = (cfg.get("model") or {}).get("interface")
+    if interface is not None:
+        data["images"] = looks_at_cameras(interface)
     return LMDriveDataModule(**data)
 
 

@@ -24,6 +24,7 @@ from datamodules.datamodule import LMDriveDataModule
 from datamodules.errors import DataError
 from lit_modules.callbacks import SubsetValidation
 from lit_modules.config import ConfigError
+from lit_modules.models import looks_at_cameras
 from lit_modules.module import LadderModule
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
@@ -60,6 +61,9 @@ class LadderCLI(LightningCLI):
         parser.link_arguments("data.image_size", "model.encoder.image_size", apply_on="parse")
         parser.link_arguments("data.history", "model.encoder.history", apply_on="parse")
         parser.link_arguments("data.views", "model.encoder.views", compute_fn=len, apply_on="parse")
+        parser.link_arguments(
+            "model.interface", "data.images", compute_fn=looks_at_cameras, apply_on="parse"
+        )
 
     def before_instantiate_classes(self) -> None:
         trainer = self.config["trainer"]

@@ -224,6 +224,14 @@ class ConstantVelocityModel(WaypointModel):
         return {"waypoints": torch.stack([x, torch.zeros_like(x)], dim=-1)}
 
 
+CAMERA_FREE = ("sim_state", "sim_state_dyn", "oracle", "ego_status", "const_vel")
+
+
+def looks_at_cameras(interface: str) -> bool:
+    """Whether the interface's model reads ``images`` (the others never get them decoded)."""
+    return interface not in CAMERA_FREE
+
+
 def build_model(cfg: ModelConfig) -> WaypointModel:
     return {
         "plain": PlainModel,

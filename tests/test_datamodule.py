@@ -238,3 +238,21 @@ def test_corrupt_jpegs_are_skipped_or_named(dataset, tmp_path):
     with pytest.raises(DataError) as info:
         ds[i]
     assert str(garbled) in str(info.value)
+
+
+def test_camera_free_batches_read_no_image(dataset, tmp_path):
+    root = _copy(dataset, tmp_path)
+    seeing = _dm(root)
+    a = next(iter(seeing.train_dataloader()))
+    for jpeg in root.rglob("*.jpg"):  # labels are built: nothing may read an image now
+        jpeg.unlink()
+    blind = _dm(root, images=False)
+    b = next(iter(blind.train_dataloader()))
+    assert a["meta"]["sample_id"] == b["meta"]["sample_id"]
+    images = b["inputs"]["images"]
+    assert images.shape == a["inputs"]["images"].shape and images.dtype == torch.uint8
+    assert not images.any() and images.untyped_storage().nbytes() == 1
+    assert torch.equal(a["sidecar"]["actors"], b["sidecar"]["actors"])
+    assert not blind.datasets["val"][0]["inputs"]["images"].any()
+    with pytest.raises(DataError, match="image file is missing"):
+        next(iter(seeing.train_dataloader()))
