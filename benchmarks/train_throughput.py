@@ -11,13 +11,15 @@ Times full optimizer steps (forward, every active loss, backward, clipping, Adam
   folder); the loader's start-up and prefetch are discarded as warm-up;
 * ``jpeg``: the same loader decoding JPEGs on every step (the cache off).
 
-Every (config, mode) runs in its own subprocess, so peak memory is per configuration. On
-a GPU it also counts the FLOPs of one step (torch's FlopCounterMode), reports the achieved
-fraction of the device's dense bf16 peak, and for the loader modes the share of step time
-spent waiting for data.
+Every config runs in its own subprocess, so peak memory is per configuration; inside it
+the modes train the same model in interleaved rounds (synthetic, cache, synthetic, cache,
+...) and the median round is reported, so the ratio is not at the mercy of a shared
+machine's drift between processes. On a GPU it also counts the FLOPs of one step (torch's
+FlopCounterMode) and reports the achieved fraction of the device's dense bf16 peak; for
+the loader modes, the share of step time spent waiting for data.
 
     python benchmarks/train_throughput.py [--preset cpu|paper|both] [--configs ru_sidecar plain_wp]
-        [--modes synthetic cache] [--steps 30] [--data DIR] [--routes 6]
+        [--modes synthetic cache] [--steps 20] [--rounds 3] [--data DIR] [--routes 6]
 """
 
 from __future__ import annotations
@@ -166,10 +168,17 @@ def bench(
     steps: int,
     device: torch.device,
     batch_size: int | None,
-    mode: str = "synthetic",
+    modes: tuple[str, ...] = ("synthetic",),
     bench_root: dict | None = None,
-) -> dict:
+    num_workers: int | None = None,
+    rounds: int = 3,
+) -> list[dict]:
+    """Every mode on one model, timed in ``rounds`` interleaved rounds of ``steps`` steps
+    (A B A B ...), so slow drifts of a shared machine hit every mode alike; the median
+    round is reported."""
     cfg, data = model_config(config_id, preset)
+    if num_workers is not None:
+        data = {**data, "num_workers": num_workers}
     b = batch_size or data["batch_size"]
     model = build_model(cfg).to(device).train()
     opt = torch.optim.AdamW(model.parameters(), lr=2e-4, weight_decay=1e-4)
@@ -177,63 +186,79 @@ def bench(
     autocast = (
         (lambda: torch.autocast("cuda", dtype=torch.bfloat16)) if bf16 else contextlib.nullcontext
     )
-    if mode == "synthetic":
-        fixed = synthetic_batch(cfg, b, device)
-        batches = iter(lambda: (fixed, 0.0), None)
-    else:
-        batches = real_batches(data, mode, bench_root, b, device)
-    # Warm-up: the loader's start-up and whatever its workers prefetched meanwhile.
-    warmup = 2 + (data["num_workers"] * 2 if mode != "synthetic" else 0)
-    for _ in range(warmup):
-        batch, _ = next(batches)
-        step_fn(model, cfg, opt, batch, autocast)()
+    sources = {}
+    for mode in modes:
+        if mode == "synthetic":
+            fixed = synthetic_batch(cfg, b, device)
+            sources[mode] = iter(lambda fixed=fixed: (fixed, 0.0), None)
+        else:
+            sources[mode] = real_batches(data, mode, bench_root, b, device)
+        # Warm-up: the loader's start-up and whatever its workers prefetched meanwhile.
+        for _ in range(2 + (data["num_workers"] * 2 if mode != "synthetic" else 0)):
+            batch, _ = next(sources[mode])
+            step_fn(model, cfg, opt, batch, autocast)()
     sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
     if device.type == "cuda":
         torch.cuda.reset_peak_memory_stats()
-    sync()
-    waited = 0.0
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        batch, wait = next(batches)
-        waited += wait
-        step_fn(model, cfg, opt, batch, autocast)()
-    sync()
-    dt = (time.perf_counter() - t0) / steps
-    res = {
+    timings: dict[str, list[tuple[float, float]]] = {m: [] for m in modes}
+    for _ in range(rounds):
+        for mode in modes:
+            sync()
+            waited = 0.0
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                batch, wait = next(sources[mode])
+                waited += wait
+                step_fn(model, cfg, opt, batch, autocast)()
+            sync()
+            timings[mode].append(((time.perf_counter() - t0) / steps, waited))
+    common = {
         "config": config_id,
         "preset": preset,
-        "mode": mode,
         "batch": b,
+        "threads": torch.get_num_threads(),
         "precision": "bf16-mixed" if bf16 else "32-true",
         "params_m": sum(p.numel() for p in model.parameters()) / 1e6,
-        "step_s": dt,
-        "samples_per_s": b / dt,
-        "data_wait_fraction": waited / (dt * steps),
+        "peak_rss_gib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
     }
     if device.type == "cuda":
-        res["peak_mem_gib"] = torch.cuda.max_memory_allocated() / 2**30
+        common["peak_mem_gib"] = torch.cuda.max_memory_allocated() / 2**30
         with FlopCounterMode(display=False) as counter:
             step_fn(model, cfg, opt, batch, autocast)()
-        flops = counter.get_total_flops()
-        res["tflops_per_step"] = flops / 1e12
-        name = torch.cuda.get_device_name(0)
-        peak = next((v for k, v in BF16_PEAK_TFLOPS.items() if k in name), None)
-        res["achieved_tflops"] = flops / dt / 1e12
-        if peak:
-            res["fraction_of_bf16_peak"] = res["achieved_tflops"] / peak
-    res["peak_rss_gib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
-    return res
+        common["tflops_per_step"] = counter.get_total_flops() / 1e12
+    results = []
+    for mode in modes:
+        dt, waited = sorted(timings[mode])[len(timings[mode]) // 2]
+        res = {
+            **common,
+            "mode": mode,
+            "num_workers": data["num_workers"] if mode != "synthetic" else 0,
+            "step_s": dt,
+            "samples_per_s": b / dt,
+            "rounds_samples_per_s": [round(b / t, 1) for t, _ in timings[mode]],
+            "data_wait_fraction": waited / (dt * steps),
+        }
+        if device.type == "cuda":
+            res["achieved_tflops"] = res["tflops_per_step"] / dt
+            name = torch.cuda.get_device_name(0)
+            peak = next((v for k, v in BF16_PEAK_TFLOPS.items() if k in name), None)
+            if peak:
+                res["fraction_of_bf16_peak"] = res["achieved_tflops"] / peak
+        results.append(res)
+    return results
 
 
-def run_isolated(args, preset: str, cid: str, mode: str, bench_root: dict | None) -> dict:
-    """One (config, mode) in a fresh interpreter: its own peak memory, no shared caches."""
-    cmd = [sys.executable, __file__, "--one", json.dumps([preset, cid, mode, bench_root])]
-    cmd += ["--steps", str(args.steps)]
+def run_isolated(args, preset: str, cid: str, bench_root: dict | None) -> list[dict]:
+    """One config, all its modes, in a fresh interpreter: its own peak memory."""
+    cmd = [sys.executable, __file__, "--one", json.dumps([preset, cid, args.modes, bench_root])]
+    cmd += ["--steps", str(args.steps), "--rounds", str(args.rounds)]
+    if args.num_workers is not None:
+        cmd += ["--num-workers", str(args.num_workers)]
     if args.batch_size:
         cmd += ["--batch-size", str(args.batch_size)]
     out = subprocess.run(cmd, capture_output=True, text=True)
     if out.returncode != 0:
-        raise SystemExit(f"{preset} {cid} {mode} failed:\n{out.stderr[-2000:]}")
+        raise SystemExit(f"{preset} {cid} failed:\n{out.stderr[-2000:]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -244,9 +269,10 @@ def line(r: dict) -> str:
         else f"peak RSS {r['peak_rss_gib']:.2f} GiB"
     )
     text = (
-        f"{r['preset']:>5} {r['config']:<14} {r['mode']:<9} batch {r['batch']:>4} {r['precision']:<10} "
-        f"{r['params_m']:6.2f} M  {r['samples_per_s']:8.1f} samples/s  ({r['step_s'] * 1000:.0f} ms/step, "
-        f"{100 * r['data_wait_fraction']:.1f} % waiting for data)  {mem}"
+        f"{r['preset']:>5} {r['config']:<14} {r['mode']:<9} workers {r['num_workers']} batch {r['batch']:>4} "
+        f"{r['precision']:<10} {r['params_m']:6.2f} M  {r['samples_per_s']:8.1f} samples/s  "
+        f"({r['step_s'] * 1000:.0f} ms/step, {100 * r['data_wait_fraction']:.1f} % waiting for data; "
+        f"rounds {r['rounds_samples_per_s']})  {mem}"
     )
     if "achieved_tflops" in r:
         text += f"  {r['achieved_tflops']:.1f} TFLOP/s"
@@ -262,16 +288,28 @@ def main() -> None:
     p.add_argument("--preset", default="cpu", choices=["cpu", "paper", "both"])
     p.add_argument("--configs", nargs="+", default=["ru_sidecar", "plain_wp"])
     p.add_argument("--modes", nargs="+", default=["synthetic", "cache"], choices=MODES)
-    p.add_argument("--steps", type=int, default=30)
+    p.add_argument("--steps", type=int, default=20, help="steps per timed round")
+    p.add_argument("--rounds", type=int, default=3, help="interleaved rounds per mode")
     p.add_argument("--batch-size", type=int)
     p.add_argument("--data", type=Path, help="an existing dataset root (read only)")
     p.add_argument("--routes", type=int, default=6, help="routes for the loader modes")
+    p.add_argument("--num-workers", type=int, help="loader workers (default: the preset's)")
     p.add_argument("--one", help=argparse.SUPPRESS)
     args = p.parse_args()
     device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
     if args.one:
-        preset, cid, mode, bench_root = json.loads(args.one)
-        r = bench(cid, preset, args.steps, device, args.batch_size, mode, bench_root)
+        preset, cid, modes, bench_root = json.loads(args.one)
+        r = bench(
+            cid,
+            preset,
+            args.steps,
+            device,
+            args.batch_size,
+            tuple(modes),
+            bench_root,
+            args.num_workers,
+            args.rounds,
+        )
         print(json.dumps(r))
         return
     dev = (
@@ -299,7 +337,7 @@ def main() -> None:
                     "cache_dir": str(bd.cache_dir),
                 }
             for cid in args.configs:
-                results = {m: run_isolated(args, preset, cid, m, bench_root) for m in args.modes}
+                results = {r["mode"]: r for r in run_isolated(args, preset, cid, bench_root)}
                 for r in results.values():
                     print(line(r), flush=True)
                 if "synthetic" in results:

@@ -7,7 +7,8 @@ checkpoint (by validation FDE) evaluates the test split exactly once; then the a
 (``python -m reports analyze``) writes ``DIR/results.json``. Runs are subprocesses of
 ``python -m lit_modules.fit`` under ``DIR/runs/<config>/seed<s>``: a finished run is
 skipped, a run killed half-way resumes from its ``last.ckpt``. Arguments after ``--`` go
-to every ``fit`` call.
+to every ``fit`` call. Locally ``--jobs`` runs go side by side (default: the machine's CPUs
+divided by the preset's CPUs per run).
 
 With ``--ray`` every (config, seed) fit and its evaluation is one Ray task declaring the
 preset's CPUs and GPUs per run; the teacher's task runs first and the rows that need its
@@ -23,7 +24,10 @@ import json
 import os
 import subprocess
 import sys
+import threading
 import time
+from concurrent import futures
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,6 +44,7 @@ from lit_modules.presets import (
 
 REFERENCES = ("ego_status", "const_vel")
 DONE = "DONE.json"
+_PRINT = threading.Lock()
 
 
 def resolve_configs(names: list[str]) -> list[str]:
@@ -88,6 +93,7 @@ class Ladder:
         fit_args,
         generate=None,
         resources: Resources | None = None,
+        jobs: int | None = None,
     ):
         self.configs, self.seeds, self.preset = configs, seeds, preset
         self.data, self.out, self.fit_args, self.generate = (
@@ -97,6 +103,7 @@ class Ladder:
             generate,
         )
         self.resources = resources or Resources.for_preset(preset)
+        self.jobs = jobs or max(1, (os.cpu_count() or 1) // self.resources.cpus)
         self.records = self.out / "records"
         self.teacher_file = self.out / TEACHER_FILE
         self.status: dict[tuple[str, int], str] = {}
@@ -263,10 +270,7 @@ class Ladder:
         for c in self.configs:
             for s in self.seeds:
                 self.status[(c, s)] = "pending"
-        if ray:
-            self._run_ray(ray)
-        else:
-            self._run_local()
+        self._schedule(_RayTasks(ray, self.resources) if ray else _Threads(self.jobs))
         failed = [k for k, v in self.status.items() if not v.startswith("done")]
         rc = subprocess.run(
             [
@@ -290,56 +294,40 @@ class Ladder:
         print(f"ladder finished in {(time.time() - t0) / 60:.1f} min; {len(failed)} problems")
         return 1 if failed else 0
 
-    def _run_local(self) -> None:
-        teacher_ok = True
-        if any(needs_teacher(c) for c in self.configs):
-            teacher_ok = self.teacher()
-        for cid, seed in self.order():
-            if needs_teacher(cid) and not teacher_ok:
-                self.status[(cid, seed)] = "skipped (no teacher)"
-                continue
-            self.status[(cid, seed)] = self.run_one(cid, seed)
-            self.print_table()
-
-    def _run_ray(self, address: str) -> None:
-        from datamodules.parallel import init_ray
-
-        ray = init_ray(address)
-        r = self.resources
-        gpus = r.gpus * (r.devices or 1)
-        opts = {"num_cpus": r.cpus, "num_gpus": gpus, "max_retries": 1, "retry_exceptions": True}
-        task = ray.remote(_ray_run_one).options(**opts)
+    def _schedule(self, pool: _Pool) -> None:
+        """Submit the teacher first and every run that does not need it; submit the
+        teacher-aligned runs once its export exists; record each status as it finishes."""
+        teacher_key = (TEACHER_CONFIG, self.seeds[0])
+        waiting = [k for k in self.order() if needs_teacher(k[0])]
         pending = {}
-        waiting = []
-        for cid, seed in self.order():
-            if needs_teacher(cid):
-                waiting.append((cid, seed))
-            else:
-                pending[task.remote(self, cid, seed)] = (cid, seed)
-                self.status[(cid, seed)] = "submitted"
         if waiting:
-            teacher = ray.remote(_ray_teacher).options(**opts).remote(self)
-            pending[teacher] = (TEACHER_CONFIG, self.seeds[0])
+            pending[pool.submit(_task_teacher, self)] = teacher_key
+        for key in self.order():
+            if not needs_teacher(key[0]):
+                pending[pool.submit(_task_run_one, self, *key)] = key
+                self.status[key] = "submitted"
         self.print_table()
         while pending:
-            done, _ = ray.wait(list(pending), num_returns=1)
-            key = pending.pop(done[0])
+            handle = pool.wait_one(list(pending))
+            key = pending.pop(handle)
             try:
-                self.status[key] = ray.get(done[0])
-            except Exception as exc:  # failed twice: its own status, or Ray's error
+                self.status[key] = pool.result(handle)
+            except Exception as exc:  # failed (after Ray's retry): its own status or the error
                 self.status[key] = str(getattr(exc, "cause", exc))[-300:]
-            if key == (TEACHER_CONFIG, self.seeds[0]) and waiting:
+            if key == teacher_key and waiting:
                 ok = self.status[key].startswith("done")
-                for cid, seed in waiting:
+                for k in waiting:
                     if ok:
-                        pending[task.remote(self, cid, seed)] = (cid, seed)
-                        self.status[(cid, seed)] = "submitted"
-                    else:
-                        self.status[(cid, seed)] = "skipped (no teacher)"
+                        pending[pool.submit(_task_run_one, self, *k)] = k
+                    self.status[k] = "submitted" if ok else "skipped (no teacher)"
                 waiting = []
             self.print_table()
 
     def print_table(self) -> None:
+        with _PRINT:
+            self._print_table()
+
+    def _print_table(self) -> None:
         width = max(len(c) for c in self.configs) + 2
         lines = [f"{'config':<{width}}" + "".join(f"seed {s:<28}" for s in self.seeds)]
         for c in self.configs:
@@ -349,17 +337,65 @@ class Ladder:
         print("\n".join(lines), flush=True)
 
 
-def _ray_run_one(ladder: Ladder, cid: str, seed: int) -> str:
+def _task_run_one(ladder: Ladder, cid: str, seed: int) -> str:
     status = ladder.run_one(cid, seed)
     if not status.startswith("done"):
         raise RunFailed(status)
     return status
 
 
-def _ray_teacher(ladder: Ladder) -> str:
+def _task_teacher(ladder: Ladder) -> str:
     if not ladder.teacher():
         raise RunFailed(ladder.status[(TEACHER_CONFIG, ladder.seeds[0])])
     return ladder.status[(TEACHER_CONFIG, ladder.seeds[0])]
+
+
+class _Pool:
+    """Where the ladder's runs execute: submit, wait for one, take its result."""
+
+    def submit(self, fn, *args): ...
+    def wait_one(self, handles: list): ...
+    def result(self, handle) -> str: ...
+
+
+class _Threads(_Pool):
+    """``jobs`` runs at a time on this machine (each run is its own subprocesses)."""
+
+    def __init__(self, jobs: int):
+        self.executor = ThreadPoolExecutor(max_workers=jobs)
+
+    def submit(self, fn, *args):
+        return self.executor.submit(fn, *args)
+
+    def wait_one(self, handles: list):
+        return next(iter(futures.wait(handles, return_when=futures.FIRST_COMPLETED).done))
+
+    def result(self, handle) -> str:
+        return handle.result()
+
+
+class _RayTasks(_Pool):
+    """Ray tasks declaring the run's CPUs and GPUs, each retried once on failure."""
+
+    def __init__(self, address: str, r: Resources):
+        from datamodules.parallel import init_ray
+
+        self.ray = init_ray(address)
+        self.options = {
+            "num_cpus": r.cpus,
+            "num_gpus": r.gpus * (r.devices or 1),
+            "max_retries": 1,
+            "retry_exceptions": True,
+        }
+
+    def submit(self, fn, *args):
+        return self.ray.remote(fn).options(**self.options).remote(*args)
+
+    def wait_one(self, handles: list):
+        return self.ray.wait(handles, num_returns=1)[0][0]
+
+    def result(self, handle) -> str:
+        return self.ray.get(handle)
 
 
 def _best_val_fde(run: Path) -> float | None:
@@ -397,6 +433,11 @@ def main(argv: list[str] | None = None) -> int:
         "--gpus-per-run", type=float, help="GPUs per device of a fit (default: the preset's)"
     )
     p.add_argument("--devices", type=int, help="devices per fit (DDP when > 1): --trainer.devices")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        help="runs at a time without --ray (default: this machine's CPUs / CPUs per run)",
+    )
     args = p.parse_args(argv)
     ladder = Ladder(
         resolve_configs(args.configs),
@@ -407,6 +448,7 @@ def main(argv: list[str] | None = None) -> int:
         fit_args,
         args.generate,
         Resources.for_preset(args.preset, args.cpus_per_run, args.gpus_per_run, args.devices),
+        args.jobs,
     )
     try:
         return ladder.run(args.ray)

@@ -129,7 +129,9 @@ PRESETS = {
             "image_size": [128, 96],
             "history": 2,
             "batch_size": 16,
-            "num_workers": 2,
+            # With the frame cache a batch costs ~4 ms to assemble in the training process;
+            # loader workers would only take CPU from the model on a small machine.
+            "num_workers": 0,
             "pin_memory": False,
             "sample_interval": 2,
             "eval_sample_interval": 10,
@@ -147,7 +149,8 @@ PRESETS = {
             "subset_val_every_n_steps": 200,
             "early_stop_patience": 3,
         },
-        "resources": {"num_cpus": 2, "num_gpus": 0},
+        # Two single-threaded fits side by side train 1.4x faster than one on both cores.
+        "resources": {"num_cpus": 1, "num_gpus": 0},
     },
 }
 

@@ -47,7 +47,7 @@ data:
   - 96
   history: 2
   batch_size: 16
-  num_workers: 2
+  num_workers: 0
   pin_memory: false
   sample_interval: 2
   eval_sample_interval: 10
