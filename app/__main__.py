@@ -6,9 +6,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from lit_modules.config import ConfigError
+from datamodules.errors import command
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m app", description=__doc__)
     p.add_argument("--checkpoint", type=Path, required=True, help="a deployable model's checkpoint")
@@ -29,11 +30,7 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.workers_threads:
         torch.set_num_threads(args.workers_threads)
-    try:
-        app = create_app(args.checkpoint, args.reports, int(args.max_body_mb * 1024 * 1024))
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    app = create_app(args.checkpoint, args.reports, int(args.max_body_mb * 1024 * 1024))
     uvicorn.run(app, host=args.host, port=args.port, log_level="info")
     return 0
 

@@ -26,7 +26,7 @@ from fastapi.responses import JSONResponse, RedirectResponse
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from datamodules.constants import HISTORY_STRIDE, NUM_COMMANDS
+from datamodules.constants import CLASSES, HISTORY_STRIDE, NUM_COMMANDS, WAYPOINT_STEP_S
 from datamodules.lmdrive.conventions import RoadOption
 from datamodules.samples import InputError, build_inputs, decode_image
 from lit_modules.checkpoint import load_module
@@ -34,7 +34,6 @@ from lit_modules.config import ConfigError
 
 TOKEN_ENV = "RU_SIDECAR_API_TOKEN"
 DEFAULT_MAX_BODY = 32 * 1024 * 1024
-CLASSES = ("vehicle", "pedestrian", "cyclist")
 
 
 class Ego(BaseModel):
@@ -142,7 +141,7 @@ class Predictor:
             },
             "outputs": {
                 "waypoints": self.cfg.horizon,
-                "waypoint_spacing_s": 0.5,
+                "waypoint_spacing_s": WAYPOINT_STEP_S,
                 "frame": "ego: x forward, y left, metres",
             },
             "provenance": self.entry.get("provenance", {}),
@@ -161,7 +160,7 @@ class Predictor:
             "model": self.cfg.interface,
             "config_id": self.cfg.config_id,
         }
-        if self.cfg.interface == "student":
+        if self.cfg.capabilities.has_slots:
             s = out["slots"]
             result["slots"] = [
                 {

@@ -24,8 +24,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from datamodules.constants import T
-from lit_modules.evaluate import record_schema, records_name
 from lit_modules.presets import LADDER
+from lit_modules.records import record_schema, records_name
 
 
 def write_records(out: Path, samples: int, routes: int, seeds=(0, 1, 2)) -> None:
@@ -69,7 +69,7 @@ def write_records(out: Path, samples: int, routes: int, seeds=(0, 1, 2)) -> None
                 "pred": lists,
                 "target": lists,
             }
-            student = LADDER[cid][1] == "student"
+            student = LADDER[cid].interface == "student"
             for name in (
                 "sel_relevant",
                 "sel_hits@3",
@@ -84,6 +84,8 @@ def write_records(out: Path, samples: int, routes: int, seeds=(0, 1, 2)) -> None
                 )
             for name in ("dyn_ade_sum", "dyn_fde_sum"):
                 cols[name] = pa.array(fde) if student else pa.nulls(samples, pa.float32())
+            for f in schema:  # columns this benchmark does not model stay null
+                cols.setdefault(f.name, pa.nulls(samples, f.type))
             pq.write_table(pa.table(cols, schema=schema), out / records_name(cid, seed, "test"))
 
 

@@ -107,6 +107,8 @@ def synthetic_batch(cfg: ModelConfig, b: int, device) -> dict:
             "selected": torch.arange(5).expand(b, 5).clone(),
             "actor_future": torch.randn(b, a, 6, 6, generator=g),
             "actor_future_mask": torch.ones(b, a, 6, dtype=torch.bool),
+            "lights": torch.randn(b, 8, 8, generator=g),
+            "light_mask": torch.ones(b, 8, dtype=torch.bool),
         },
     }
     return {g_: {k: v.to(device) for k, v in grp.items()} for g_, grp in batch.items()}

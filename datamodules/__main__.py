@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from datamodules.cli import add_engine_arguments, image_size
-from datamodules.errors import DataError
+from datamodules.errors import command
 from datamodules.lmdrive.conventions import VIEWS
 from datamodules.parallel import Engine
 
@@ -41,47 +41,48 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    try:
-        if args.cmd == "build-labels":
-            from datamodules.sidecar.build import build_labels
+    if args.cmd == "build-labels":
+        from datamodules.sidecar.build import build_labels
 
-            summary = build_labels(
-                args.root,
-                args.workers,
-                args.labels_dir,
-                args.force,
-                progress=not args.quiet,
-                ray=args.ray,
-            )
-            print(json.dumps(summary, indent=2))
-            return 1 if summary["status"].get("failed") else 0
-        if args.cmd == "cache":
-            from datamodules.frame_cache.build import build_frame_cache
-            from datamodules.frame_cache.store import CacheKey
+        summary = build_labels(
+            args.root,
+            args.workers,
+            args.labels_dir,
+            args.force,
+            progress=not args.quiet,
+            ray=args.ray,
+        )
+        print(json.dumps(summary, indent=2))
+        return 1 if summary["status"].get("failed") else 0
+    if args.cmd == "cache":
+        return _cache(args)
+    from datamodules.inspection import inspect_sample, render_text
 
-            summary = build_frame_cache(
-                args.root,
-                CacheKey(args.image_size, tuple(args.views)),
-                Engine(args.workers, args.ray),
-                args.cache_dir,
-                args.force,
-                progress=not args.quiet,
-            )
-            print(json.dumps({k: v for k, v in summary.items() if k != "bad_images"}, indent=2))
-            if summary["bad_images"]:
-                print(f"{len(summary['bad_images'])} undecodable images (frames left out):")
-                print("\n".join(f"  {p}" for p in summary["bad_images"]))
-            return 1 if summary["status"].get("failed") else 0
-        from datamodules.inspect import inspect_sample, render_text
+    sample = inspect_sample(args.route, args.frame, history=args.history)
+    print(json.dumps(sample, indent=1) if args.json else render_text(sample))
+    return 0
 
-        sample = inspect_sample(args.route, args.frame, history=args.history)
-        print(json.dumps(sample, indent=1) if args.json else render_text(sample))
-        return 0
-    except DataError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+
+def _cache(args) -> int:
+    from datamodules.frame_cache.build import build_frame_cache
+    from datamodules.frame_cache.store import CacheKey
+
+    summary = build_frame_cache(
+        args.root,
+        CacheKey(args.image_size, tuple(args.views)),
+        Engine(args.workers, args.ray),
+        args.cache_dir,
+        args.force,
+        progress=not args.quiet,
+    )
+    print(json.dumps({k: v for k, v in summary.items() if k != "bad_images"}, indent=2))
+    if summary["bad_images"]:
+        print(f"{len(summary['bad_images'])} undecodable images (frames left out):")
+        print("\n".join(f"  {p}" for p in summary["bad_images"]))
+    return 1 if summary["status"].get("failed") else 0
 
 
 if __name__ == "__main__":

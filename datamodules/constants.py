@@ -8,21 +8,38 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 
 # --- timing and the sample contract (DESIGN §3, §5) -----------------------------------------
+FRAME_RATE_HZ = 10.0  # LMDrive's logging rate
 T = 6  # ego waypoints
 T_A = 6  # actor-future steps
 WAYPOINT_STRIDE = 5  # frames between waypoints (0.5 s at 10 Hz; project choice)
+WAYPOINT_STEP_S = WAYPOINT_STRIDE / FRAME_RATE_HZ  # also the actor-future step
 H = 3  # history frames
 HISTORY_STRIDE = 5  # frames between history frames (project choice)
 MAX_ACTORS = 64  # A: padded actor rows
 ACTOR_FEATURES = 10  # x, y, sin yaw, cos yaw, length, width, height, vx, vy, distance
 FUTURE_FEATURES = 6  # x, y, sin yaw, cos yaw, vx, vy
 EGO_FEATURES = 3  # speed, longitudinal acceleration, yaw rate
+MAX_LIGHTS = 8  # traffic lights of the privileged scene state, nearest stop line first
+LIGHT_FEATURES = 8  # stop-line x, y, sin yaw, cos yaw, red, yellow, green, governs the ego
+# Per-frame interaction tags (analysis slices only, never model inputs).
+TAGS = ("lead_vehicle", "red_light", "vru_yield", "junction", "turn_command", "stopped", "free")
+STOPPED_MPS = 0.5
 NUM_COMMANDS = 6
+# Road-user classes of the sidecar (traffic lights are scene state, not actors).
+CLASSES = ("vehicle", "pedestrian", "cyclist")
+CLASS_ID = {name: i for i, name in enumerate(CLASSES)}
+VEHICLE, PEDESTRIAN, CYCLIST = (CLASS_ID[c] for c in CLASSES)
+N_CLASSES = len(CLASSES)
 K = 5  # selected actors
 N_SLOTS = 16  # the student interface's actor slots
+# Output scales of the slot heads (a unit output is this much), also the units in which the
+# scaled sidecar regression terms are measured, so that each starts near 1.
+CENTRE_SCALE_M = 20.0
+VELOCITY_SCALE_MPS = 5.0
+DEPTH_SCALE_M = 10.0
+SIZE_SCALE_M = 2.0
 
 # --- sidecar relevance (paper §III-E and DESIGN §6) ------------------------------------------
 W_D = 1.0
@@ -40,9 +57,8 @@ ACTOR_RADIUS_M = 50.0
 HIGH_RELEVANCE = 3.0  # the "high relevance score present" slice (project choice)
 EGO_PATH_FRAMES = T * WAYPOINT_STRIDE  # hindsight ego path: the waypoint horizon, every frame
 MIN_VIEW_DEPTH_M = 0.1
-TAU_MATCH = math.inf  # slot matching has no distance cutoff
 
-LABELS_VERSION = 1
+LABELS_VERSION = 2  # 2: traffic lights and interaction tags
 
 GENERATOR_CONSTANTS = {
     "version": LABELS_VERSION,
@@ -64,6 +80,9 @@ GENERATOR_CONSTANTS = {
     "waypoint_stride": WAYPOINT_STRIDE,
     "ego_path_frames": EGO_PATH_FRAMES,
     "max_actors": MAX_ACTORS,
+    "max_lights": MAX_LIGHTS,
+    "tags": list(TAGS),
+    "stopped_mps": STOPPED_MPS,
     "min_view_depth_m": MIN_VIEW_DEPTH_M,
 }
 

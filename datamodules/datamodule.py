@@ -2,49 +2,30 @@
 
 from __future__ import annotations
 
-import json
+import hashlib
 import logging
 from pathlib import Path
 
 import lightning as L
 import numpy as np
+import torch
 from torch.utils.data import DataLoader, Subset
 
-from datamodules.constants import HISTORY_STRIDE, H, T
-from datamodules.dataset import SampleRef, SidecarDataset, history_frames
+from datamodules.constants import H, generator_hash
+from datamodules.dataset import SidecarDataset, sample_refs
 from datamodules.errors import DataError
-from datamodules.frame_cache.build import build_frame_cache, failed_routes
-from datamodules.frame_cache.store import CacheKey, RouteFrames, cache_dir, cache_status
+from datamodules.frame_cache.store import CacheKey, RouteFrames, cache_dir
 from datamodules.lmdrive.conventions import VIEWS
 from datamodules.lmdrive.reader import Route, RouteInfo, list_routes
-from datamodules.parallel import Engine
+from datamodules.prepare import Preparation, check_ready, prepare, unusable_routes
 from datamodules.samples import collate
-from datamodules.sampling import ShardedBatchSampler
-from datamodules.sidecar.build import SUMMARY_FILE, build_labels
-from datamodules.sidecar.generator import RouteLabelArrays, label_dir, label_status
+from datamodules.sampling import ResumableLoader, ShardedBatchSampler
+from datamodules.sidecar.build import SUMMARY_FILE
+from datamodules.sidecar.generator import RouteLabelArrays, label_dir
 from datamodules.splits import PAPER_RATIO, SPLITS, SplitSpec, split_routes
+from datamodules.teacher import TEACHER_MODES, read_teacher, teacher_targets
 
 log = logging.getLogger(__name__)
-TEACHER_MODES = ("none", "valid", "shuffled")
-
-
-def read_teacher(path: Path) -> dict[str, np.ndarray]:
-    """Teacher waypoints keyed by ``sample_id`` from an export (Parquet: sample_id, waypoints)."""
-    import pyarrow.parquet as pq
-
-    if not Path(path).exists():
-        raise DataError(
-            "teacher export not found",
-            "train the sim_state teacher and run python -m lit_modules.export_teacher, "
-            "then pass its file as data.teacher_file",
-            path,
-        )
-    table = pq.read_table(path, columns=["sample_id", "waypoints"])
-    ids = table.column("sample_id").to_pylist()
-    wps = table.column("waypoints").to_pylist()
-    return {
-        sid: np.asarray(w, dtype=np.float32).reshape(T, 2) for sid, w in zip(ids, wps, strict=True)
-    }
 
 
 class LMDriveDataModule(L.LightningDataModule):
@@ -136,8 +117,6 @@ class LMDriveDataModule(L.LightningDataModule):
             )
         self.root = Path(root)
         self.labels_root = Path(labels_dir) if labels_dir else None
-        self.build_missing = build_labels
-        self.label_workers = label_workers
         self.split = SplitSpec(
             split_mode,
             tuple(split_ratio),
@@ -150,7 +129,6 @@ class LMDriveDataModule(L.LightningDataModule):
         self.history = history
         self.sample_interval = sample_interval
         self.eval_sample_interval = eval_sample_interval or sample_interval
-        self.generate_preset = generate_preset
         self.batch_size = batch_size
         self.eval_batch_size = eval_batch_size or batch_size
         self.num_workers = num_workers
@@ -163,69 +141,56 @@ class LMDriveDataModule(L.LightningDataModule):
         self.cache_key = CacheKey(self.image_size, self.views) if cache else None
         self.cache_root = Path(cache_dir) if cache_dir else None
         self.images = images
+        self.preparation = Preparation(
+            self.root,
+            self.labels_root,
+            build_labels,
+            label_workers,
+            generate_preset,
+            self.cache_key,
+            self.cache_root,
+        )
         self.datasets: dict[str, SidecarDataset] = {}
         self.report: dict = {}
 
-    # --- labels --------------------------------------------------------------------------
+    @classmethod
+    def from_run_config(cls, run_config: str | dict | None, **overrides) -> LMDriveDataModule:
+        """The DataModule a run trained on, from its stored config (the ``data`` section),
+        with ``overrides`` that are not ``None``. It never simulates new routes and carries
+        no teacher targets (the teacher is only for training)."""
+        import yaml
 
-    def _failed_routes(self) -> set[str]:
-        path = (self.labels_root or self.root) / SUMMARY_FILE
-        if not path.exists():
-            return set()
-        return {r["route"] for r in json.loads(path.read_text()).get("failed_routes", [])}
-
-    def _label_problems(self, infos: list[RouteInfo]) -> dict[str, list[str]]:
-        failed = self._failed_routes()
-        problems: dict[str, list[str]] = {}
-        for info in infos:
-            if info.name in failed:
-                continue
-            status = label_status(Route(info), self.labels_root)
-            if status != "ok":
-                problems.setdefault(status, []).append(info.name)
-        return problems
+        cfg = yaml.safe_load(run_config) if isinstance(run_config, str) else (run_config or {})
+        data = dict(cfg.get("data") or {})
+        data.update({k: v for k, v in overrides.items() if v is not None})
+        data.update(teacher="none", teacher_file=None, generate_preset=None)
+        return cls(**data)
 
     def prepare_data(self) -> None:
-        if self.generate_preset and not (self.root / "dataset_index.txt").exists():
-            self._generate()
-        if self.build_missing:
-            infos = list_routes(self.root)
-            if self._label_problems(infos):
-                build_labels(self.root, self.label_workers, self.labels_root, progress=True)
-        if self.cache_key is not None and self._cache_problems(list_routes(self.root)):
-            build_frame_cache(
-                self.root, self.cache_key, Engine(self.label_workers), self.cache_root
-            )
+        prepare(self.preparation)
 
-    def _cache_problems(self, infos: list[RouteInfo]) -> dict[str, list[str]]:
-        skip = self._failed_routes() | failed_routes(self.root, self.cache_key, self.cache_root)
-        problems: dict[str, list[str]] = {}
-        for info in infos:
-            if info.name not in skip:
-                status = cache_status(Route(info), self.cache_key, self.cache_root)
-                if status != "ok":
-                    problems.setdefault(status, []).append(info.name)
-        return problems
-
-    def _generate(self) -> None:
-        import os
-
-        from datamodules.sim.errors import SimError
-        from datamodules.sim.generate import generate
-        from datamodules.sim.presets import get_preset
-
-        print(
-            f"no dataset at {self.root}: generating the embedded {self.generate_preset!r} preset there"
+    def fingerprint(self) -> dict:
+        """Which data a run sees: root, per split its routes (names hashed) and samples, the
+        label generator hash and the frame cache key (provenance of every artifact)."""
+        if not self.datasets:
+            return {}
+        splits = {}
+        for name, ds in self.datasets.items():
+            names = sorted(r.info.name for r in ds.routes)
+            splits[name] = {
+                "routes": len(names),
+                "samples": len(ds),
+                "routes_sha1": hashlib.sha1("\n".join(names).encode()).hexdigest()[:16],
+            }
+        cache = (
+            {"key": self.cache_key.name, "hash": self.cache_key.hash} if self.cache_key else None
         )
-        try:
-            generate(
-                self.root,
-                get_preset(self.generate_preset),
-                seed=0,
-                workers=max(1, os.cpu_count() or 1),
-            )
-        except SimError as exc:
-            raise DataError(str(exc.problem), exc.fix, self.root) from exc
+        return {
+            "root": str(self.root),
+            "generator_hash": generator_hash(),
+            "frame_cache": cache,
+            "splits": splits,
+        }
 
     # --- splits and samples --------------------------------------------------------------
 
@@ -233,24 +198,13 @@ class LMDriveDataModule(L.LightningDataModule):
         if self.datasets:
             return
         infos = list_routes(self.root)
-        problems = self._label_problems(infos)
-        if problems:
-            detail = "; ".join(f"{len(v)} {k} (e.g. {v[0]})" for k, v in sorted(problems.items()))
-            raise DataError(
-                f"sidecar labels are not usable: {detail}",
-                f"run: python -m datamodules build-labels {self.root}"
-                + (f" --labels-dir {self.labels_root}" if self.labels_root else "")
-                + " (or set data.build_labels=true); stale labels were built with other constants",
-                self.root,
-            )
-        failed = self._failed_routes()
-        if self.cache_key is not None:
-            self._check_cache(infos)
-            failed |= failed_routes(self.root, self.cache_key, self.cache_root)
+        check_ready(self.preparation, infos)
+        failed = unusable_routes(self.preparation)
         usable = [i for i in infos if i.name not in failed]
         if failed:
             log.warning(
-                "%d routes have no labels (unreadable records, see %s) and are left out",
+                "%d routes have no labels or cache (unreadable records or images, see %s and "
+                "the cache summary) and are left out",
                 len(failed),
                 SUMMARY_FILE,
             )
@@ -262,20 +216,6 @@ class LMDriveDataModule(L.LightningDataModule):
             if ds is not None:
                 self.datasets[name] = ds
 
-    def _check_cache(self, infos: list[RouteInfo]) -> None:
-        problems = self._cache_problems(infos)
-        if problems:
-            detail = "; ".join(f"{len(v)} {k} (e.g. {v[0]})" for k, v in sorted(problems.items()))
-            w, h = self.image_size
-            raise DataError(
-                f"the {self.cache_key.name} frame cache is not usable: {detail}",
-                f"run: python -m datamodules cache {self.root} --image-size {w}x{h} "
-                f"--views {' '.join(self.views)}"
-                + (f" --cache-dir {self.cache_root}" if self.cache_root else "")
-                + " (fit builds it itself); stale shards were built with another resize filter",
-                self.root,
-            )
-
     def _dataset(self, name: str, infos: list[RouteInfo], teacher) -> SidecarDataset | None:
         if not infos:
             return None
@@ -286,23 +226,13 @@ class LMDriveDataModule(L.LightningDataModule):
             if self.cache_key is not None
             else None
         )
-        refs: list[SampleRef] = []
-        bad_frames = 0
-        first = HISTORY_STRIDE * (self.history - 1)
-        for ri, lab in enumerate(labels):
-            ok = np.asarray(lab["frame_ok"])
-            if frames is not None:
-                ok = ok & frames[ri].frame_ok
-            wmask = np.asarray(lab["waypoint_mask"])
-            interval = self.sample_interval if name == "train" else self.eval_sample_interval
-            for t in range(first, len(ok), interval):
-                valid = wmask[t, -1] if name != "train" else wmask[t].any()
-                if not valid:
-                    continue
-                if not all(ok[f] for f in history_frames(t, self.history)):
-                    bad_frames += 1
-                    continue
-                refs.append(SampleRef(ri, t))
+        refs, bad_frames = sample_refs(
+            labels,
+            [f.frame_ok for f in frames] if frames is not None else None,
+            self.history,
+            self.sample_interval if name == "train" else self.eval_sample_interval,
+            training=name == "train",
+        )
         if not refs:
             raise DataError(
                 f"the {name} split has {len(infos)} routes but no valid samples",
@@ -322,7 +252,8 @@ class LMDriveDataModule(L.LightningDataModule):
             images=self.images,
         )
         if teacher is not None and name == "train":
-            ds.teacher = self._teacher_for(ds, teacher)
+            ids = [ds.sample_id(i) for i in range(len(ds))]
+            ds.teacher = teacher_targets(ids, teacher, self.teacher, self.seed, self.teacher_file)
         self.report["splits"][name] = {
             "routes": len(infos),
             "samples": len(refs),
@@ -330,30 +261,11 @@ class LMDriveDataModule(L.LightningDataModule):
         }
         return ds
 
-    def _teacher_for(
-        self, ds: SidecarDataset, teacher: dict[str, np.ndarray]
-    ) -> dict[str, np.ndarray]:
-        ids = [ds.sample_id(i) for i in range(len(ds))]
-        missing = [s for s in ids if s not in teacher]
-        if missing:
-            raise DataError(
-                f"the teacher export lacks {len(missing)} of {len(ids)} training samples (e.g. {missing[0]})",
-                "re-export the teacher for this dataset and split: python -m lit_modules.export_teacher",
-                self.teacher_file,
-            )
-        if self.teacher == "valid":
-            return {s: teacher[s] for s in ids}
-        # Walk a seeded random order and give each sample the next one's targets: a fixed
-        # pairing in which no sample keeps its own (for more than one sample).
-        order = np.random.default_rng(self.seed).permutation(len(ids))
-        perm = np.empty(len(ids), dtype=np.int64)
-        perm[order] = np.roll(order, -1)
-        return {s: teacher[ids[j]] for s, j in zip(ids, perm, strict=True)}
-
     # --- loaders ---------------------------------------------------------------------------
 
     def _loader(self, ds, batch_size: int, shuffle: bool) -> DataLoader:
-        """Batches of this rank's shard (the whole split on one device)."""
+        """Batches of this rank's shard (the whole split on one device); the training
+        loader's position is saved in checkpoints so that a resumed fit is exact."""
         trainer = self.trainer
         sampler = ShardedBatchSampler(
             len(ds),
@@ -364,14 +276,25 @@ class LMDriveDataModule(L.LightningDataModule):
             world_size=trainer.world_size if trainer is not None else 1,
             even=shuffle,
         )
-        return DataLoader(
-            ds,
-            batch_sampler=sampler,
-            num_workers=self.num_workers,
-            pin_memory=self.pin_memory,
-            collate_fn=collate,
-            persistent_workers=self.num_workers > 0,
-        )
+        kwargs = {
+            "batch_sampler": sampler,
+            # Its own generator: making an iterator then never draws from the global random
+            # stream, so validations and resumes leave the training's dropout masks alone.
+            "generator": torch.Generator().manual_seed(self.seed),
+            "num_workers": self.num_workers,
+            "pin_memory": self.pin_memory,
+            "collate_fn": collate,
+            "persistent_workers": self.num_workers > 0,
+        }
+        if shuffle:
+            return ResumableLoader(ds, consumed=self._trained_batches, **kwargs)
+        return DataLoader(ds, **kwargs)
+
+    def _trained_batches(self) -> int:
+        """Batches of the current epoch the training loop has run its step on."""
+        if self.trainer is None:
+            return 0
+        return self.trainer.fit_loop.epoch_loop.batch_progress.current.processed
 
     def _need(self, name: str) -> SidecarDataset:
         if not self.datasets:
@@ -391,8 +314,13 @@ class LMDriveDataModule(L.LightningDataModule):
 
     def subset_val_dataloader(self) -> DataLoader:
         """A fixed, seeded subset of the validation split for frequent checks."""
-        ds = self._need("val")
-        n = min(self.subset_val_size, len(ds))
+        return self.subset_dataloader("val", self.subset_val_size)
+
+    def subset_dataloader(self, split: str, size: int) -> DataLoader:
+        """``size`` samples of ``split`` drawn without replacement under the DataModule's
+        seed, in sample order (the same subset every time)."""
+        ds = self._need(split)
+        n = min(size, len(ds))
         idx = np.sort(np.random.default_rng(self.seed).choice(len(ds), size=n, replace=False))
         return self._loader(Subset(ds, idx.tolist()), self.eval_batch_size, shuffle=False)
 

@@ -20,7 +20,14 @@ from datamodules.frame_cache.store import RouteFrames
 from datamodules.images import decode_jpeg_into, load_frame_views, read_jpeg
 from datamodules.lmdrive.conventions import VIEWS
 from datamodules.lmdrive.reader import Route
-from datamodules.samples import build_inputs, collate, fill_views, resize_view, to_chw
+from datamodules.samples import (
+    SIDECAR_KEYS,
+    build_inputs,
+    collate,
+    fill_views,
+    resize_view,
+    to_chw,
+)
 from datamodules.sidecar.generator import RouteLabelArrays
 
 
@@ -33,6 +40,35 @@ class SampleRef:
 def history_frames(t: int, history: int, stride: int = HISTORY_STRIDE) -> list[int]:
     """Frames of the input history, oldest first (t - stride*(H-1), ..., t)."""
     return [t - stride * (history - 1 - h) for h in range(history)]
+
+
+def sample_refs(
+    labels: list[RouteLabelArrays],
+    images_ok: list[np.ndarray] | None,
+    history: int,
+    interval: int,
+    training: bool,
+) -> tuple[list[SampleRef], int]:
+    """Every ``interval``-th frame of each route that makes a sample, and how many were left
+    out for a bad image. Training keeps samples with at least one valid waypoint,
+    evaluation those whose final waypoint is valid; every frame of the history must have
+    good images (by the labels' JPEG check and, with the cache, by decoding)."""
+    refs: list[SampleRef] = []
+    bad = 0
+    first = HISTORY_STRIDE * (history - 1)
+    for ri, lab in enumerate(labels):
+        ok = np.asarray(lab["frame_ok"])
+        if images_ok is not None:
+            ok = ok & images_ok[ri]
+        wmask = np.asarray(lab["waypoint_mask"])
+        for t in range(first, len(ok), interval):
+            if not (wmask[t].any() if training else wmask[t, -1]):
+                continue
+            if not all(ok[f] for f in history_frames(t, history)):
+                bad += 1
+                continue
+            refs.append(SampleRef(ri, t))
+    return refs, bad
 
 
 class SidecarDataset(Dataset):
@@ -190,6 +226,7 @@ def _batch_buffer(shape: tuple[int, ...]) -> torch.Tensor:
     return torch.empty(0, dtype=torch.uint8).new(storage).view(shape)
 
 
+FRAME_SIDECAR_KEYS = ("lights", "light_mask")  # fixed-size per frame, no padding
 _PADDED = (
     # key, fill, dtype, trailing shape
     ("actors", 0.0, np.float32, (ACTOR_FEATURES,)),
@@ -205,37 +242,27 @@ _PADDED = (
 
 
 def sidecar_batch(items: list[tuple[RouteLabelArrays, int]]) -> dict[str, torch.Tensor]:
-    """The S_t group of several frames, each padded to ``MAX_ACTORS`` rows (nearest first)."""
+    """The S_t group of several frames, each padded to ``MAX_ACTORS`` rows (nearest first),
+    in :data:`SIDECAR_KEYS` order."""
     b = len(items)
     out = {
         key: np.full((b, MAX_ACTORS, *tail), fill, dtype=dtype)
         for key, fill, dtype, tail in _PADDED
     }
-    mask = np.zeros((b, MAX_ACTORS), dtype=bool)
-    selected = np.full((b, K), -1, dtype=np.int64)
+    out["actor_mask"] = np.zeros((b, MAX_ACTORS), dtype=bool)
+    out["selected"] = np.full((b, K), -1, dtype=np.int64)
     for j, (lab, t) in enumerate(items):
         rows = lab.actor_rows(t)
         m = rows.stop - rows.start
         for key, *_ in _PADDED:
             out[key][j, :m] = lab[key][rows]
-        mask[j, :m] = True
+        out["actor_mask"][j, :m] = True
         rank = np.asarray(lab["selected_rank"][rows])
         chosen = np.nonzero(rank >= 0)[0]
-        selected[j, rank[chosen]] = chosen
-    tensors = {key: torch.from_numpy(arr) for key, arr in out.items()}
-    return {
-        "actors": tensors["actors"],
-        "actor_class": tensors["actor_class"],
-        "actor_mask": torch.from_numpy(mask),
-        "image_view": tensors["image_view"],
-        "image_box": tensors["image_box"],
-        "image_depth": tensors["image_depth"],
-        "relevance": tensors["relevance"],
-        "relevant": tensors["relevant"],
-        "selected": torch.from_numpy(selected),
-        "actor_future": tensors["actor_future"],
-        "actor_future_mask": tensors["actor_future_mask"],
-    }
+        out["selected"][j, rank[chosen]] = chosen
+    for key in FRAME_SIDECAR_KEYS:
+        out[key] = np.stack([lab[key][t] for lab, t in items])
+    return {key: torch.from_numpy(out[key]) for key in SIDECAR_KEYS}
 
 
 def sidecar_tensors(lab: RouteLabelArrays, t: int) -> dict[str, torch.Tensor]:

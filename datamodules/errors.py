@@ -1,11 +1,23 @@
-"""Errors about a dataset: each names the file or setting at fault and the fix."""
+"""The project's user-facing errors and the one way command lines report them.
+
+Every error a user can fix (bad data, a bad configuration, unusable records, a simulator
+problem) derives from :class:`UserError`; a command line wrapped in :func:`command`
+prints it as one ``error:`` message naming the file or setting and the fix, and exits 2.
+"""
 
 from __future__ import annotations
 
+import functools
+import sys
+from collections.abc import Callable
 from pathlib import Path
 
 
-class DataError(RuntimeError):
+class UserError(Exception):
+    """A problem the user can fix; the message says what and how."""
+
+
+class DataError(UserError, RuntimeError):
     """Bad or inconsistent data; the message names the path and says what to do."""
 
     def __init__(self, problem: str, fix: str, path: Path | str | None = None) -> None:
@@ -14,3 +26,17 @@ class DataError(RuntimeError):
         self.problem = problem
         self.fix = fix
         self.path = None if path is None else Path(path)
+
+
+def command(main: Callable[..., int]) -> Callable[..., int]:
+    """A command line's ``main``: a :class:`UserError` becomes one message and exit code 2."""
+
+    @functools.wraps(main)
+    def run(*args, **kwargs) -> int:
+        try:
+            return main(*args, **kwargs)
+        except UserError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+
+    return run

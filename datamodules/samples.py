@@ -11,6 +11,7 @@ import io
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TypedDict
 
 import numpy as np
 import torch
@@ -21,24 +22,42 @@ from datamodules.constants import EGO_FEATURES, NUM_COMMANDS
 from datamodules.errors import DataError
 from datamodules.lmdrive.conventions import VIEWS
 
-INPUT_KEYS = ("images", "ego", "command", "target_point")
-TARGET_KEYS = ("waypoints", "waypoint_mask")
-SIDECAR_KEYS = (
-    "actors",
-    "actor_class",
-    "actor_mask",
-    "image_view",
-    "image_box",
-    "image_depth",
-    "relevance",
-    "relevant",
-    "selected",
-    "actor_future",
-    "actor_future_mask",
-)
-TEACHER_KEYS = ("teacher_waypoints",)
-META_KEYS = ("sample_id", "route_id", "town", "weather", "frame")
-EGO_NAMES = ("speed", "accel", "yaw_rate")
+
+class Inputs(TypedDict):
+    """x_t, all a deployable model may see (one sample; batches add a leading B)."""
+
+    images: torch.Tensor  # [H, V, 3, h, w] uint8
+    ego: torch.Tensor  # [3] speed m/s, longitudinal acceleration m/s², yaw rate rad/s
+    command: torch.Tensor  # [] int64 RoadOption 1..6
+    target_point: torch.Tensor  # [2] metres, ego frame
+
+
+class Targets(TypedDict):
+    waypoints: torch.Tensor  # [T, 2] metres, ego frame
+    waypoint_mask: torch.Tensor  # [T] bool
+
+
+class Sidecar(TypedDict):
+    """S_t and the privileged scene state: training-only labels, 64 padded actor rows."""
+
+    actors: torch.Tensor  # [A, 10] x, y, sin yaw, cos yaw, length, width, height, vx, vy, distance
+    actor_class: torch.Tensor  # [A] 0 vehicle, 1 pedestrian, 2 cyclist
+    actor_mask: torch.Tensor  # [A] bool
+    image_view: torch.Tensor  # [A] best view, -1 if none
+    image_box: torch.Tensor  # [A, 4] normalised x1, y1, x2, y2 in that view
+    image_depth: torch.Tensor  # [A] metres along that camera's axis
+    relevance: torch.Tensor  # [A] c_i
+    relevant: torch.Tensor  # [A] bool
+    selected: torch.Tensor  # [K] indices of the sidecar top K, -1 padded
+    actor_future: torch.Tensor  # [A, T_a, 6] x, y, sin yaw, cos yaw, vx, vy
+    actor_future_mask: torch.Tensor  # [A, T_a] bool
+    lights: torch.Tensor  # [L, 8] stop line x, y, sin yaw, cos yaw, red, yellow, green, governs
+    light_mask: torch.Tensor  # [L] bool
+
+
+INPUT_KEYS = tuple(Inputs.__annotations__)
+TARGET_KEYS = tuple(Targets.__annotations__)
+SIDECAR_KEYS = tuple(Sidecar.__annotations__)
 
 
 class InputError(ValueError):

@@ -10,9 +10,10 @@ round-robin, so the union over ranks is the training set and nothing is seen twi
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
-from torch.utils.data import Sampler
+from torch.utils.data import DataLoader, Sampler
 
 from datamodules.errors import DataError
 
@@ -43,6 +44,7 @@ class ShardedBatchSampler(Sampler[list[int]]):
         self.n, self.batch_size, self.shuffle, self.seed = n, batch_size, shuffle, seed
         self.rank, self.world_size, self.even = rank, world_size, even
         self.epoch = 0
+        self._skip: tuple[int, int] | None = None  # (epoch, batches) still to skip on resume
         if even and world_size > 1 and n < self._rounds() * world_size:
             raise DataError(
                 f"{n} training samples cannot give {world_size} ranks equal batch counts "
@@ -72,11 +74,38 @@ class ShardedBatchSampler(Sampler[list[int]]):
         block = np.array_split(order, self.world_size)[self.rank]
         return [block[i : i + self.batch_size] for i in range(0, len(block), self.batch_size)]
 
+    def resume(self, epoch: int, consumed: int) -> None:
+        """Make the next pass over ``epoch`` start after its first ``consumed`` batches."""
+        self._skip = (epoch, consumed)
+
     def __iter__(self):
-        for b in self.batches():
+        batches = self.batches()
+        if self._skip is not None and self._skip[0] == self.epoch:
+            batches = batches[self._skip[1] :]
+            self._skip = None
+        for b in batches:
             yield b.tolist()
 
     def __len__(self) -> int:
         if self.world_size == 1 or self.even:
             return math.ceil(self.n / self.batch_size) if self.world_size == 1 else self._rounds()
         return len(self.batches())
+
+
+class ResumableLoader(DataLoader):
+    """A DataLoader over a :class:`ShardedBatchSampler` whose position is part of every
+    checkpoint (Lightning's ``state_dict``/``load_state_dict`` interface): a fit resumed
+    mid-epoch skips the batches it already trained on, so it sees the same batches in the
+    same order as a fit that never stopped. ``consumed`` says how many batches of the
+    current epoch the training loop has trained on (not how many the loader prefetched)."""
+
+    def __init__(self, *args, consumed: Callable[[], int], **kwargs):
+        super().__init__(*args, **kwargs)
+        self._consumed = consumed
+
+    def state_dict(self) -> dict:
+        return {"epoch": self.batch_sampler.epoch, "consumed": int(self._consumed())}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.batch_sampler.set_epoch(state["epoch"])
+        self.batch_sampler.resume(state["epoch"], state["consumed"])

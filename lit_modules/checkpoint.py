@@ -1,12 +1,16 @@
-"""Rebuilding a model from a checkpoint: the configuration stored inside it, strict keys."""
+"""Rebuilding a run from a checkpoint: the model from the configuration stored inside it
+(strict keys), the data from the run's stored config."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import torch
+import yaml
 
+from datamodules.datamodule import LMDriveDataModule
 from lit_modules.config import ConfigError, ModelConfig
+from lit_modules.interfaces import get_interface
 from lit_modules.module import CHECKPOINT_KEY, LadderModule
 
 
@@ -32,16 +36,8 @@ def load_module(path: Path | str, map_location: str = "cpu") -> tuple[LadderModu
     entry = ckpt[CHECKPOINT_KEY]
     cfg = ModelConfig.from_dict(entry["model_config"])
     hp = ckpt.get("hyper_parameters", {})
-    module = LadderModule(
-        config_id=cfg.config_id,
-        interface=cfg.interface,
-        encoder=cfg.encoder,
-        planner=cfg.planner,
-        losses=cfg.losses,
-        n_slots=cfg.n_slots,
-        k=cfg.k,
-        lr=hp.get("lr", 2e-4),
-        weight_decay=hp.get("weight_decay", 1e-4),
+    module = LadderModule.from_config(
+        cfg, lr=hp.get("lr", 2e-4), weight_decay=hp.get("weight_decay", 1e-4)
     )
     try:
         module.load_state_dict(ckpt["state_dict"], strict=True)
@@ -52,3 +48,11 @@ def load_module(path: Path | str, map_location: str = "cpu") -> tuple[LadderModu
     module.run_config = entry.get("run_config")
     module.eval()
     return module.to(map_location), entry
+
+
+def run_datamodule(run_config: str | dict | None, **overrides) -> LMDriveDataModule:
+    """The DataModule a run trained on; images are read only if its model looks at them."""
+    cfg = yaml.safe_load(run_config) if isinstance(run_config, str) else (run_config or {})
+    interface = (cfg.get("model") or {}).get("interface")
+    images = get_interface(interface).looks_at_cameras if interface is not None else None
+    return LMDriveDataModule.from_run_config(cfg, images=images, **overrides)

@@ -10,23 +10,14 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 
 from datamodules.constants import N_SLOTS, T_A, H, K, T
+from datamodules.errors import UserError
+from lit_modules.interfaces import TEACHER_TERMS, Interface, get_interface
 
-INTERFACES = ("plain", "student", "sim_state", "sim_state_dyn", "oracle", "ego_status", "const_vel")
-DEPLOYABLE = ("plain", "student", "ego_status", "const_vel")
-# Loss terms each interface provides; a positive weight on any other term is refused.
-TERMS_BY_INTERFACE = {
-    "plain": {"wp", "fwd", "wpd", "final", "fwdT"},
-    "student": {"wp", "obj", "attr", "sel", "dyn", "fwd", "lat", "wpd", "final", "fwdT"},
-    "sim_state": {"wp", "fwd"},
-    "sim_state_dyn": {"wp", "fwd"},
-    "oracle": {"wp", "fwd"},
-    "ego_status": {"wp", "fwd"},
-    "const_vel": set(),
-}
-TEACHER_TERMS = ("lat", "wpd", "final", "fwdT")
+# Fields of LossWeights that modify terms rather than weigh one.
+MODIFIERS = ("sel_rank", "scaled")
 
 
-class ConfigError(ValueError):
+class ConfigError(UserError, ValueError):
     """A configuration that cannot be built; the message names the setting and the fix."""
 
 
@@ -55,7 +46,10 @@ class PlannerConfig:
 
 @dataclass(frozen=True)
 class LossWeights:
-    """λ of every term (DESIGN §7). ``sel_rank`` weighs the ranking part of L_sel."""
+    """λ of every term (DESIGN §7). ``sel_rank`` weighs the ranking part of L_sel.
+    ``scaled`` measures each sidecar regression term in its head's output unit (centre and
+    future positions in 20 m, velocities in 5 m/s, depth in 10 m, sizes in 2 m) instead
+    of metres, so that every term starts near 1 beside L_wp; the λ stay the paper's."""
 
     wp: float = 1.0
     obj: float = 0.0
@@ -63,14 +57,14 @@ class LossWeights:
     sel: float = 0.0
     dyn: float = 0.0
     fwd: float = 0.0
-    lat: float = 0.0
     wpd: float = 0.0
     final: float = 0.0
     fwdT: float = 0.0
     sel_rank: float = 0.0
+    scaled: bool = False
 
     def active(self) -> set[str]:
-        return {k for k, v in asdict(self).items() if k != "sel_rank" and v > 0}
+        return {k for k, v in asdict(self).items() if k not in MODIFIERS and v > 0}
 
     def uses_teacher(self) -> bool:
         return any(getattr(self, t) > 0 for t in TEACHER_TERMS)
@@ -91,11 +85,7 @@ class ModelConfig:
     actor_horizon: int = T_A
 
     def __post_init__(self) -> None:
-        if self.interface not in INTERFACES:
-            raise ConfigError(
-                f"unknown interface {self.interface!r}; choose one of {', '.join(INTERFACES)}"
-            )
-        allowed = TERMS_BY_INTERFACE[self.interface]
+        allowed = get_interface(self.interface).loss_terms
         extra = sorted(self.losses.active() - allowed)
         if extra:
             raise ConfigError(
@@ -103,7 +93,7 @@ class ModelConfig:
                 f"{', '.join('λ_' + t for t in extra)} term; set "
                 f"{', '.join('losses.' + t for t in extra)} to 0 or use the student interface"
             )
-        if self.interface != "const_vel" and self.losses.wp <= 0 and self.losses.fwd <= 0:
+        if self.capabilities.trainable and self.losses.wp <= 0 and self.losses.fwd <= 0:
             raise ConfigError(
                 f"config {self.config_id!r} trains no waypoint loss (losses.wp and losses.fwd are 0)"
             )
@@ -115,8 +105,12 @@ class ModelConfig:
             )
 
     @property
+    def capabilities(self) -> Interface:
+        return get_interface(self.interface)
+
+    @property
     def deployable(self) -> bool:
-        return self.interface in DEPLOYABLE
+        return self.capabilities.deployable
 
     def to_dict(self) -> dict:
         return asdict(self)

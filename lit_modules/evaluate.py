@@ -20,61 +20,26 @@ import pyarrow.parquet as pq
 import torch
 import yaml
 
-from datamodules.constants import HIGH_RELEVANCE, T
-from datamodules.errors import DataError
-from lit_modules.checkpoint import load_module
+from datamodules.constants import CYCLIST, HIGH_RELEVANCE, PEDESTRIAN, T
+from datamodules.errors import command
+from datamodules.files import atomic_write, atomic_write_text
+from lit_modules.checkpoint import load_module, run_datamodule
 from lit_modules.config import ConfigError
-from lit_modules.export_teacher import datamodule_from_run
-from lit_modules.matching import greedy_match
-from lit_modules.metrics import (
-    DynADE,
-    DynFDE,
-    PrecisionAtK,
-    RecallAtK,
-    dynamics_errors,
-    selector_counts,
-)
+from lit_modules.diagnostics import ActorInterfaceHealth, slot_report
 from lit_modules.module import LadderModule
 from lit_modules.provenance import provenance
-
-PEDESTRIAN, CYCLIST = 1, 2
-DIAG_COUNTS = ("sel_relevant", "sel_hits@3", "sel_top@3", "sel_hits@5", "sel_top@5")
-DYN_COLUMNS = ("dyn_ade_sum", "dyn_ade_n", "dyn_fde_sum", "dyn_fde_n")
-
-
-def records_name(config_id: str, seed: int, split: str) -> str:
-    return f"{config_id}_seed{seed}_{split}.parquet"
-
-
-def record_schema() -> pa.Schema:
-    fields = [
-        ("sample_id", pa.string()),
-        ("route_id", pa.string()),
-        ("town", pa.string()),
-        ("weather", pa.int32()),
-        ("frame", pa.int32()),
-        ("config", pa.string()),
-        ("seed", pa.int32()),
-        ("split", pa.string()),
-        ("ade", pa.float32()),
-        ("fde", pa.float32()),
-        *[(f"l2_h{h + 1}", pa.float32()) for h in range(T)],
-        ("n_valid_actors", pa.int32()),
-        ("vru_present", pa.bool_()),
-        ("high_relevance_present", pa.bool_()),
-        ("n_relevant", pa.int32()),
-        ("n_sidecar_selected", pa.int32()),
-        ("n_sidecar_selected_relevant", pa.int32()),
-        ("pred", pa.list_(pa.float32(), 2 * T)),
-        ("target", pa.list_(pa.float32(), 2 * T)),
-        # Learned actor diagnostics of student-interface models (null for the others).
-        *[(name, pa.int32()) for name in DIAG_COUNTS],
-        ("dyn_ade_sum", pa.float32()),
-        ("dyn_ade_n", pa.int32()),
-        ("dyn_fde_sum", pa.float32()),
-        ("dyn_fde_n", pa.int32()),
-    ]
-    return pa.schema(fields)
+from lit_modules.records import (
+    DYN_COLUMNS,
+    DYN_CV_COLUMNS,
+    NEAR_ACTORS_M,
+    OWN_HITS,
+    SELECTOR_COUNTS,
+    SLOT_SPREADS,
+    STUDENT_COLUMNS,
+    TAG_COLUMNS,
+    record_schema,
+    records_name,
+)
 
 
 def _module_from_config(path: Path) -> tuple[LadderModule, dict]:
@@ -95,6 +60,64 @@ def _module_from_config(path: Path) -> tuple[LadderModule, dict]:
         "model_config": module.cfg.to_dict(),
         "run_config": yaml.safe_dump(cfg),
         "provenance": {},
+    }
+
+
+def sample_rows(batch: dict, pred: torch.Tensor, tags: dict[str, np.ndarray]) -> dict[str, list]:
+    """The columns every record has, for one batch."""
+    tgt, mask = batch["targets"]["waypoints"], batch["targets"]["waypoint_mask"]
+    err = torch.linalg.vector_norm(pred - tgt, dim=-1).masked_fill(~mask, float("nan"))
+    sc, meta = batch["sidecar"], batch["meta"]
+    valid, cls = sc["actor_mask"], sc["actor_class"]
+    vru = ((cls == PEDESTRIAN) | (cls == CYCLIST)) & valid
+    sel = sc["selected"]
+    sel_rel = sc["relevant"].gather(1, sel.clamp(min=0)) & (sel >= 0)
+    e = err.cpu().numpy()
+    b = pred.shape[0]
+    rows = {
+        "sample_id": list(meta["sample_id"]),
+        "route_id": list(meta["route_id"]),
+        "town": list(meta["town"]),
+        "weather": [int(w) for w in meta["weather"]],
+        "frame": [int(f) for f in meta["frame"]],
+        "ade": np.nanmean(e, axis=1).tolist(),
+        "fde": e[:, -1].tolist(),
+        **{f"l2_h{h + 1}": e[:, h].tolist() for h in range(T)},
+        "n_valid_actors": valid.sum(1).tolist(),
+        "n_actors_20m": ((sc["actors"][..., 9] <= NEAR_ACTORS_M) & valid).sum(1).tolist(),
+        "vru_present": vru.any(1).tolist(),
+        "high_relevance_present": ((sc["relevance"] >= HIGH_RELEVANCE) & valid).any(1).tolist(),
+        "n_relevant": (sc["relevant"] & valid).sum(1).tolist(),
+        "n_sidecar_selected": (sel >= 0).sum(1).tolist(),
+        "n_sidecar_selected_relevant": sel_rel.sum(1).tolist(),
+        "pred": pred.reshape(b, -1).cpu().tolist(),
+        "target": tgt.reshape(b, -1).cpu().tolist(),
+    }
+    flags = np.stack([tags[s] for s in meta["sample_id"]])
+    for j, name in enumerate(TAG_COLUMNS):
+        rows[name] = flags[:, j].tolist()
+    return rows
+
+
+def student_rows(report: dict[str, torch.Tensor]) -> dict[str, list]:
+    """The actor-interface columns of a student model (:func:`slot_report`), one batch."""
+    rows = {
+        name: report[name].tolist()
+        for name in (*SELECTOR_COUNTS, *OWN_HITS, *DYN_COLUMNS, *DYN_CV_COLUMNS, *SLOT_SPREADS)
+    }
+    ok = report["matched"] >= 0
+    rows["slot_centre_err"] = [e[m].tolist() for e, m in zip(report["centre_err"], ok, strict=True)]
+    rows["slot_actor_dist"] = [d[m].tolist() for d, m in zip(report["actor_dist"], ok, strict=True)]
+    rows["slot_objectness"] = report["objectness"].tolist()
+    rows["slot_matched"] = ok.tolist()
+    return rows
+
+
+def split_tags(ds) -> dict[str, np.ndarray]:
+    """Every sample's interaction tags, by ``sample_id``, from its route's labels."""
+    return {
+        ds.sample_id(i): np.asarray(ds.labels[ref.route]["tags"][ref.frame])
+        for i, ref in enumerate(ds.refs)
     }
 
 
@@ -124,18 +147,12 @@ def evaluate(
             f"{target} exists: the test split of {cfg.config_id} seed {seed} was already evaluated; "
             "the protocol evaluates it once (pass --force to replace it)"
         )
-    dm = datamodule_from_run(run_cfg, root=data_root, eval_batch_size=batch_size)
+    dm = run_datamodule(run_cfg, root=data_root, eval_batch_size=batch_size)
     dm.prepare_data()  # labels and frame cache of another --data-root, when missing
     dm.setup("test")
+    tags = split_tags(dm.datasets[split])
     rows: dict[str, list] = {f.name: [] for f in record_schema()}
-    diag = {
-        "recall@3": RecallAtK(3),
-        "recall@5": RecallAtK(5),
-        "precision@3": PrecisionAtK(3),
-        "precision@5": PrecisionAtK(5),
-        "dyn_ade": DynADE(),
-        "dyn_fde": DynFDE(),
-    }
+    health = ActorInterfaceHealth(cfg.k) if cfg.capabilities.has_slots else None
     for batch in dm.split_dataloader(split):
         batch = {
             g: ({k: v.to(device) for k, v in d.items()} if g != "meta" else d)
@@ -143,69 +160,29 @@ def evaluate(
         }
         out = module(batch)
         pred = out["waypoints"].float()
-        tgt, mask = batch["targets"]["waypoints"], batch["targets"]["waypoint_mask"]
-        err = torch.linalg.vector_norm(pred - tgt, dim=-1).masked_fill(~mask, float("nan"))
-        sc = batch["sidecar"]
-        valid = sc["actor_mask"]
-        cls = sc["actor_class"]
-        vru = ((cls == PEDESTRIAN) | (cls == CYCLIST)) & valid
-        sel = sc["selected"]
-        sel_rel = sc["relevant"].gather(1, sel.clamp(min=0)) & (sel >= 0)
-        meta = batch["meta"]
+        new = sample_rows(batch, pred, tags)
         b = pred.shape[0]
-        rows["sample_id"] += meta["sample_id"]
-        rows["route_id"] += meta["route_id"]
-        rows["town"] += meta["town"]
-        rows["weather"] += [int(w) for w in meta["weather"]]
-        rows["frame"] += [int(f) for f in meta["frame"]]
-        rows["config"] += [cfg.config_id] * b
-        rows["seed"] += [seed] * b
-        rows["split"] += [split] * b
-        e = err.cpu().numpy()
-        rows["ade"] += np.nanmean(e, axis=1).tolist()
-        rows["fde"] += e[:, -1].tolist()
-        for h in range(T):
-            rows[f"l2_h{h + 1}"] += e[:, h].tolist()
-        rows["n_valid_actors"] += valid.sum(1).tolist()
-        rows["vru_present"] += vru.any(1).tolist()
-        rows["high_relevance_present"] += (
-            ((sc["relevance"] >= HIGH_RELEVANCE) & valid).any(1).tolist()
-        )
-        rows["n_relevant"] += (sc["relevant"] & valid).sum(1).tolist()
-        rows["n_sidecar_selected"] += (sel >= 0).sum(1).tolist()
-        rows["n_sidecar_selected_relevant"] += sel_rel.sum(1).tolist()
-        rows["pred"] += pred.reshape(b, -1).cpu().tolist()
-        rows["target"] += tgt.reshape(b, -1).cpu().tolist()
-        if cfg.interface == "student":
-            matched = greedy_match(out["slots"]["centre"], sc["actors"][..., :2], valid)
-            for name, metric in diag.items():
-                if name.startswith("dyn"):
-                    metric.update(
-                        out["futures"],
-                        out["selected"],
-                        matched,
-                        sc["actor_future"],
-                        sc["actor_future_mask"],
-                    )
-                else:
-                    metric.update(out["scores"], matched, sc["relevant"])
-            h3, t3, rel = selector_counts(out["scores"], matched, sc["relevant"], 3)
-            h5, t5, _ = selector_counts(out["scores"], matched, sc["relevant"], 5)
-            for name, v in zip(DIAG_COUNTS, (rel, h3, t3, h5, t5), strict=True):
-                rows[name] += v.tolist()
-            dyn = dynamics_errors(
-                out["futures"],
-                out["selected"],
-                matched,
-                sc["actor_future"],
-                sc["actor_future_mask"],
-            )
-            for name, v in zip(DYN_COLUMNS, dyn, strict=True):
-                rows[name] += v.tolist()
+        new |= {"config": [cfg.config_id] * b, "seed": [seed] * b, "split": [split] * b}
+        if health is not None:
+            report = slot_report(out, batch["sidecar"])
+            health.update(report)
+            new |= student_rows(report)
         else:
-            for name in (*DIAG_COUNTS, *DYN_COLUMNS):
-                rows[name] += [None] * b
-    table = pa.table(rows, schema=record_schema())
+            new |= {name: [None] * b for name in STUDENT_COLUMNS}
+        for name, values in new.items():
+            rows[name] += values
+    _write(target, pa.table(rows, schema=record_schema()), cfg, entry, run_cfg, ckpt, split)
+    if health is not None:
+        values = {k: float(v) for k, v in health.compute().items()}
+        atomic_write_text(
+            target.with_name(target.name.replace(".parquet", ".diagnostics.json")),
+            json.dumps({"config": cfg.config_id, "seed": seed, "split": split, **values}, indent=2),
+        )
+    return target
+
+
+def _write(target: Path, table: pa.Table, cfg, entry: dict, run_cfg: dict, ckpt, split) -> None:
+    """The records with the model config, run config and both provenances, atomically."""
     meta = {
         "model_config": json.dumps(cfg.to_dict()),
         "run_config": entry.get("run_config")
@@ -217,20 +194,10 @@ def evaluate(
         "split": split,
     }
     table = table.replace_schema_metadata({k: str(v) for k, v in meta.items()})
-    tmp = target.with_name(f".{target.name}.tmp")
-    pq.write_table(table, tmp)
-    tmp.replace(target)
-    if cfg.interface == "student":
-        values = {k: float(m.compute()) for k, m in diag.items()}
-        dtarget = target.with_name(target.name.replace(".parquet", ".diagnostics.json"))
-        dtmp = dtarget.with_name(f".{dtarget.name}.tmp")
-        dtmp.write_text(
-            json.dumps({"config": cfg.config_id, "seed": seed, "split": split, **values}, indent=2)
-        )
-        dtmp.replace(dtarget)
-    return target
+    atomic_write(target, lambda tmp: pq.write_table(table, tmp))
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m lit_modules.evaluate", description=__doc__)
     src = p.add_mutually_exclusive_group(required=True)
@@ -243,20 +210,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     p.add_argument("--force", action="store_true", help="replace existing test records")
     args = p.parse_args(argv)
-    try:
-        path = evaluate(
-            args.ckpt,
-            args.split,
-            args.out,
-            args.config,
-            args.data_root,
-            args.batch_size,
-            args.force,
-            args.device,
-        )
-    except (ConfigError, DataError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    path = evaluate(
+        args.ckpt,
+        args.split,
+        args.out,
+        args.config,
+        args.data_root,
+        args.batch_size,
+        args.force,
+        args.device,
+    )
     print(f"wrote {path}")
     return 0
 

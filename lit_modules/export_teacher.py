@@ -15,26 +15,10 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 import torch
-import yaml
 
-from datamodules.datamodule import LMDriveDataModule
-from datamodules.errors import DataError
-from lit_modules.checkpoint import load_module
+from datamodules.errors import command
+from lit_modules.checkpoint import load_module, run_datamodule
 from lit_modules.config import ConfigError
-from lit_modules.models import looks_at_cameras
-
-
-def datamodule_from_run(run_config: str | dict | None, **overrides) -> LMDriveDataModule:
-    """The DataModule a run trained on, rebuilt from its stored config."""
-    cfg = yaml.safe_load(run_config) if isinstance(run_config, str) else (run_config or {})
-    data = dict(cfg.get("data") or {})
-    data.update({k: v for k, v in overrides.items() if v is not None})
-    data["teacher"], data["teacher_file"] = "none", None
-    data["generate_preset"] = None  # rebuilding a run's data never simulates new routes
-    interface = (cfg.get("model") or {}).get("interface")
-    if interface is not None:
-        data["images"] = looks_at_cameras(interface)
-    return LMDriveDataModule(**data)
 
 
 @torch.no_grad()
@@ -46,7 +30,7 @@ def export(
         raise ConfigError(
             f"{ckpt} holds {module.cfg.config_id!r} ({module.cfg.interface}); the teacher is the sim_state configuration"
         )
-    dm = datamodule_from_run(entry.get("run_config"), root=data_root, eval_batch_size=batch_size)
+    dm = run_datamodule(entry.get("run_config"), root=data_root, eval_batch_size=batch_size)
     # The teacher covers every training sample: export with the training sample rule.
     dm.eval_sample_interval = dm.sample_interval
     dm.prepare_data()
@@ -66,6 +50,7 @@ def export(
     return len(ids)
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m lit_modules.export_teacher", description=__doc__)
     p.add_argument("--ckpt", type=Path, required=True)
@@ -76,11 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--data-root", help="dataset root (default: the one the teacher trained on)")
     p.add_argument("--batch-size", type=int, default=64)
     args = p.parse_args(argv)
-    try:
-        n = export(args.ckpt, args.splits, args.out, args.data_root, args.batch_size)
-    except (ConfigError, DataError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    n = export(args.ckpt, args.splits, args.out, args.data_root, args.batch_size)
     print(f"wrote teacher waypoints for {n} samples to {args.out}")
     return 0
 

@@ -21,7 +21,7 @@ from lightning.pytorch.cli import LightningCLI
 from lightning.pytorch.loggers import CSVLogger
 
 from datamodules.datamodule import LMDriveDataModule
-from datamodules.errors import DataError
+from datamodules.errors import command
 from lit_modules.callbacks import SubsetValidation
 from lit_modules.config import ConfigError
 from lit_modules.models import looks_at_cameras
@@ -119,30 +119,22 @@ def build_cli(args: list[str] | None = None) -> LadderCLI:
     )
 
 
+@command
 def main(args: list[str] | None = None) -> int:
-    try:
-        cli = build_cli(args)
-    except (ConfigError, DataError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    cli = build_cli(args)
     model, trainer, dm = cli.model, cli.trainer, cli.datamodule
-    if model.cfg.interface == "const_vel":
-        print(
-            "error: const_vel has no parameters to train; evaluate it with python -m lit_modules.evaluate",
-            file=sys.stderr,
+    if not model.cfg.capabilities.trainable:
+        raise ConfigError(
+            f"{model.cfg.config_id} has no parameters to train; evaluate it with "
+            "python -m lit_modules.evaluate --config"
         )
-        return 2
     model.run_config = cli.parser.dump(cli.config, format="yaml", skip_none=False)
     root = Path(trainer.default_root_dir)
     last = root / "checkpoints" / "last.ckpt"
     ckpt = str(last) if cli.config["run"]["resume"] and last.exists() else None
     if ckpt:
         print(f"resuming from {ckpt}")
-    try:
-        trainer.fit(model, datamodule=dm, ckpt_path=ckpt)
-    except (ConfigError, DataError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    trainer.fit(model, datamodule=dm, ckpt_path=ckpt)
     best = trainer.checkpoint_callback.best_model_path if trainer.checkpoint_callback else ""
     score = trainer.checkpoint_callback.best_model_score if trainer.checkpoint_callback else None
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("val/")}

@@ -31,8 +31,8 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
-from datamodules.errors import DataError
-from lit_modules.evaluate import records_name
+from datamodules.errors import command
+from lit_modules.interfaces import get_interface
 from lit_modules.presets import (
     ALL,
     LADDER,
@@ -41,8 +41,9 @@ from lit_modules.presets import (
     TEACHER_FILE,
     config_path,
 )
+from lit_modules.records import records_name
 
-REFERENCES = ("ego_status", "const_vel")
+REFERENCES = ("sim_state", "sim_state_ru", "ego_status", "const_vel")
 DONE = "DONE.json"
 _PRINT = threading.Lock()
 
@@ -57,7 +58,7 @@ def resolve_configs(names: list[str]) -> list[str]:
 
 
 def needs_teacher(cid: str) -> bool:
-    return ALL[cid][3] != "none"
+    return ALL[cid].needs_teacher
 
 
 @dataclass(frozen=True)
@@ -94,6 +95,7 @@ class Ladder:
         generate=None,
         resources: Resources | None = None,
         jobs: int | None = None,
+        split: str = "test",
     ):
         self.configs, self.seeds, self.preset = configs, seeds, preset
         self.data, self.out, self.fit_args, self.generate = (
@@ -104,6 +106,7 @@ class Ladder:
         )
         self.resources = resources or Resources.for_preset(preset)
         self.jobs = jobs or max(1, (os.cpu_count() or 1) // self.resources.cpus)
+        self.split = split
         self.records = self.out / "records"
         self.teacher_file = self.out / TEACHER_FILE
         self.status: dict[tuple[str, int], str] = {}
@@ -147,7 +150,7 @@ class Ladder:
         return info
 
     def _evaluate(self, cid: str, seed: int, ckpt: str | None) -> float | None:
-        target = self.records / records_name(cid, seed, "test")
+        target = self.records / records_name(cid, seed, self.split)
         if not target.exists():
             self.status[(cid, seed)] = "evaluating"
             self.print_table()
@@ -156,7 +159,7 @@ class Ladder:
                 "-m",
                 "lit_modules.evaluate",
                 "--split",
-                "test",
+                self.split,
                 "--out",
                 str(self.records),
             ]
@@ -227,22 +230,21 @@ class Ladder:
     # --- the ladder ------------------------------------------------------------------------
 
     def run_one(self, cid: str, seed: int) -> str:
-        """Fit (unless parameter-free) and evaluate one (config, seed) on test; its status."""
+        """Fit (unless parameter-free) and evaluate one (config, seed) on the ladder's split
+        (test, once); its status."""
         ckpt = None
-        if cid != "const_vel":
+        if get_interface(ALL[cid].interface).trainable:
             info = self._fit(cid, seed)
             if info is None:
                 return self.status[(cid, seed)]
             ckpt = info["best"]
-        test_fde = self._evaluate(cid, seed, ckpt)
-        if test_fde is None:
+        fde = self._evaluate(cid, seed, ckpt)
+        if fde is None:
             return self.status[(cid, seed)]
         val = json.loads((self.run_dir(cid, seed) / DONE).read_text())["val_fde"] if ckpt else None
-        return (
-            f"done val {val:.3f} test {test_fde:.3f}"
-            if val is not None
-            else f"done test {test_fde:.3f}"
-        )
+        if self.split == "val" or val is None:
+            return f"done {self.split} {fde:.3f}"
+        return f"done val {val:.3f} test {fde:.3f}"
 
     def teacher(self) -> bool:
         """Train the simulator-state teacher (first seed) and export it; True when ready."""
@@ -282,6 +284,8 @@ class Ladder:
                 str(self.records),
                 "--out",
                 str(self.out / "results.json"),
+                "--split",
+                self.split,
             ],
             capture_output=True,
             text=True,
@@ -299,11 +303,13 @@ class Ladder:
         teacher-aligned runs once its export exists; record each status as it finishes."""
         teacher_key = (TEACHER_CONFIG, self.seeds[0])
         waiting = [k for k in self.order() if needs_teacher(k[0])]
+        if waiting and teacher_key in self.order():
+            waiting.append(teacher_key)  # the teacher's own run: evaluated once it is trained
         pending = {}
         if waiting:
             pending[pool.submit(_task_teacher, self)] = teacher_key
         for key in self.order():
-            if not needs_teacher(key[0]):
+            if key not in waiting:
                 pending[pool.submit(_task_run_one, self, *key)] = key
                 self.status[key] = "submitted"
         self.print_table()
@@ -316,6 +322,8 @@ class Ladder:
                 self.status[key] = str(getattr(exc, "cause", exc))[-300:]
             if key == teacher_key and waiting:
                 ok = self.status[key].startswith("done")
+                if not ok:
+                    self.status[key] = f"teacher failed: {self.status[key]}"
                 for k in waiting:
                     if ok:
                         pending[pool.submit(_task_run_one, self, *k)] = k
@@ -408,6 +416,7 @@ def _best_val_fde(run: Path) -> float | None:
     return min(vals) if vals else None
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     fit_args = argv[argv.index("--") + 1 :] if "--" in argv else []
@@ -434,6 +443,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--devices", type=int, help="devices per fit (DDP when > 1): --trainer.devices")
     p.add_argument(
+        "--split",
+        default="test",
+        choices=["test", "val"],
+        help="where best checkpoints are evaluated: test (once, the protocol) or val (a "
+        "recipe search, the test split untouched)",
+    )
+    p.add_argument(
         "--jobs",
         type=int,
         help="runs at a time without --ray (default: this machine's CPUs / CPUs per run)",
@@ -449,12 +465,9 @@ def main(argv: list[str] | None = None) -> int:
         args.generate,
         Resources.for_preset(args.preset, args.cpus_per_run, args.gpus_per_run, args.devices),
         args.jobs,
+        args.split,
     )
-    try:
-        return ladder.run(args.ray)
-    except DataError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    return ladder.run(args.ray)
 
 
 if __name__ == "__main__":

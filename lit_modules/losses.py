@@ -1,7 +1,7 @@
 """Every loss term of DESIGN §7, each its own function; ``compute_losses`` weighs them by λ.
 
 L = λ_wp L_wp + λ_obj L_obj + λ_attr L_attr + λ_sel L_sel + λ_dyn L_dyn + λ_fwd L_fwd
-    + λ_lat L_lat + λ_wpd L_wpd + λ_final L_final + λ_fwdT L_fwdT
+    + λ_wpd L_wpd + λ_final L_final + λ_fwdT L_fwdT   (L_dist without the paper's λ_lat = 0)
 """
 
 from __future__ import annotations
@@ -9,9 +9,11 @@ from __future__ import annotations
 import torch
 from torch.nn import functional as F
 
+from datamodules.constants import CENTRE_SCALE_M, DEPTH_SCALE_M, SIZE_SCALE_M, VELOCITY_SCALE_MPS
 from lit_modules.blocks import gather_rows
 from lit_modules.config import LossWeights
 from lit_modules.matching import greedy_match
+from lit_modules.outputs import StudentOutput, WaypointOutput
 
 
 def _zero(ref: torch.Tensor) -> torch.Tensor:
@@ -50,23 +52,36 @@ def objectness_loss(slots, sidecar, matched) -> torch.Tensor:
     return loss
 
 
-def attribute_loss(slots, sidecar, matched) -> torch.Tensor:
+def _units(scaled: bool) -> dict[str, float]:
+    """What one unit of each regressed quantity is: metres (the paper) or the head's scale."""
+    if not scaled:
+        return dict.fromkeys(("centre", "velocity", "depth", "size"), 1.0)
+    return {
+        "centre": CENTRE_SCALE_M,
+        "velocity": VELOCITY_SCALE_MPS,
+        "depth": DEPTH_SCALE_M,
+        "size": SIZE_SCALE_M,
+    }
+
+
+def attribute_loss(slots, sidecar, matched, scaled: bool = False) -> torch.Tensor:
     """L_attr: L1 on depth and ego-frame centre, plus size, heading and velocity."""
     is_matched = matched >= 0
     if not is_matched.any():
         return _zero(slots["centre"])
+    u = _units(scaled)
     a = gather_rows(sidecar["actors"], matched)[is_matched]  # x, y, sin, cos, l, w, h, vx, vy, d
     loss = (
-        F.l1_loss(slots["centre"][is_matched], a[:, 0:2])
-        + F.l1_loss(slots["size"][is_matched], a[:, 4:7])
+        F.l1_loss(slots["centre"][is_matched], a[:, 0:2]) / u["centre"]
+        + F.l1_loss(slots["size"][is_matched], a[:, 4:7]) / u["size"]
         + F.l1_loss(slots["heading"][is_matched], a[:, 2:4])
-        + F.l1_loss(slots["velocity"][is_matched], a[:, 7:9])
+        + F.l1_loss(slots["velocity"][is_matched], a[:, 7:9]) / u["velocity"]
     )
     view = gather_rows(sidecar["image_view"], matched)
     seen = is_matched & (view >= 0)
     if seen.any():
         depth = gather_rows(sidecar["image_depth"], matched)
-        loss = loss + F.l1_loss(slots["depth"][seen], depth[seen])
+        loss = loss + F.l1_loss(slots["depth"][seen], depth[seen]) / u["depth"]
     return loss
 
 
@@ -87,8 +102,9 @@ def selector_loss(scores, sidecar, matched, rank_weight: float = 0.0) -> torch.T
     return loss
 
 
-def dynamics_loss(futures, selected, sidecar, matched) -> torch.Tensor:
-    """L_dyn: L1 on the valid futures of selected slots that are matched to an actor."""
+def dynamics_loss(futures, selected, sidecar, matched, scaled: bool = False) -> torch.Tensor:
+    """L_dyn: L1 on the valid futures (x, y, sin, cos, vx, vy) of selected slots that are
+    matched to an actor."""
     actor = matched.gather(1, selected)  # [B, K] actor index of each selected slot
     ok = actor >= 0
     if not ok.any():
@@ -97,14 +113,14 @@ def dynamics_loss(futures, selected, sidecar, matched) -> torch.Tensor:
     mask = gather_rows(sidecar["actor_future_mask"], actor) & ok[..., None]  # [B, K, T_a]
     if not mask.any():
         return _zero(futures)
-    return F.l1_loss(futures[mask], target[mask])
+    u = _units(scaled)
+    unit = futures.new_tensor([u["centre"]] * 2 + [1.0, 1.0] + [u["velocity"]] * 2)
+    return F.l1_loss(futures[mask] / unit, target[mask] / unit)
 
 
-def latent_loss(latent, teacher_latent) -> torch.Tensor:
-    return (1.0 - F.cosine_similarity(latent, teacher_latent, dim=-1)).mean()
-
-
-def compute_losses(out: dict, batch: dict, w: LossWeights) -> dict[str, torch.Tensor]:
+def compute_losses(
+    out: WaypointOutput | StudentOutput, batch: dict, w: LossWeights
+) -> dict[str, torch.Tensor]:
     """The weighted total and each active term (unweighted), for one batch."""
     wp, tgt = out["waypoints"], batch["targets"]
     terms: dict[str, torch.Tensor] = {}
@@ -119,15 +135,14 @@ def compute_losses(out: dict, batch: dict, w: LossWeights) -> dict[str, torch.Te
         matched = greedy_match(
             out["slots"]["centre"].detach(), sc["actors"][..., :2], sc["actor_mask"]
         )
-        out["matched"] = matched
         if w.obj > 0:
             terms["obj"] = objectness_loss(out["slots"], sc, matched)
         if w.attr > 0:
-            terms["attr"] = attribute_loss(out["slots"], sc, matched)
+            terms["attr"] = attribute_loss(out["slots"], sc, matched, w.scaled)
         if w.sel > 0:
             terms["sel"] = selector_loss(out["scores"], sc, matched, w.sel_rank)
         if w.dyn > 0:
-            terms["dyn"] = dynamics_loss(out["futures"], out["selected"], sc, matched)
+            terms["dyn"] = dynamics_loss(out["futures"], out["selected"], sc, matched, w.scaled)
     if w.uses_teacher():
         teacher = batch["teacher"]["teacher_waypoints"]
         full = torch.ones(teacher.shape[:2], dtype=torch.bool, device=teacher.device)
@@ -139,8 +154,6 @@ def compute_losses(out: dict, batch: dict, w: LossWeights) -> dict[str, torch.Te
             terms["fwdT"] = waypoint_loss(
                 wp, teacher, full, horizon_weights(wp.shape[1], wp.device)
             )
-        if w.lat > 0:
-            terms["lat"] = latent_loss(out["latent"], batch["teacher"]["teacher_latent"])
     total = sum(getattr(w, k) * v for k, v in terms.items())
     terms["total"] = total
     return terms

@@ -12,6 +12,8 @@ from __future__ import annotations
 import torch
 from torchmetrics import Metric
 
+from datamodules.constants import WAYPOINT_STEP_S
+
 
 def _l2(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return torch.linalg.vector_norm(pred.float() - target.float(), dim=-1)
@@ -75,7 +77,7 @@ class HorizonL2(Metric):
         return out.float()
 
 
-def horizon_names(horizon: int, step_s: float = 0.5) -> list[str]:
+def horizon_names(horizon: int, step_s: float = WAYPOINT_STEP_S) -> list[str]:
     return [f"l2@{step_s * (h + 1):.1f}s" for h in range(horizon)]
 
 

@@ -7,11 +7,21 @@ is a TypeError. Non-deployable models additionally take the simulator actor tabl
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 from torch import nn
 
-from datamodules.constants import ACTOR_FEATURES, FUTURE_FEATURES, WAYPOINT_STRIDE
-from datamodules.lmdrive.conventions import FRAME_RATE_HZ
+from datamodules.constants import (
+    ACTOR_FEATURES,
+    CENTRE_SCALE_M,
+    DEPTH_SCALE_M,
+    FUTURE_FEATURES,
+    LIGHT_FEATURES,
+    N_CLASSES,
+    VELOCITY_SCALE_MPS,
+    WAYPOINT_STEP_S,
+)
 from datamodules.samples import INPUT_KEYS
 from lit_modules.blocks import (
     EGO_ROUTE_DIM,
@@ -24,21 +34,36 @@ from lit_modules.blocks import (
 )
 from lit_modules.config import ModelConfig
 from lit_modules.encoder import ImageEncoder
+from lit_modules.interfaces import get_interface
+from lit_modules.outputs import StudentOutput, WaypointOutput
 
-N_CLASSES = 3
 N_VIEWS = 4
+
+
+_MODELS: dict[str, Callable[[ModelConfig], WaypointModel]] = {}
+
+
+def register_model(interface: str, **kwargs):
+    """Bind a model class to an interface of :mod:`lit_modules.interfaces` (timm-style);
+    ``kwargs`` go to its constructor after the config."""
+
+    def register(cls):
+        get_interface(interface)
+        _MODELS[interface] = lambda cfg: cls(cfg, **kwargs)
+        return cls
+
+    return register
 
 
 class WaypointModel(nn.Module):
     """Common interface: ``predict(inputs)`` checks the keys, then calls ``forward``."""
 
-    deployable = True
-
     def __init__(self, cfg: ModelConfig):
         super().__init__()
         self.cfg = cfg
+        self.deployable = cfg.deployable
 
-    def predict(self, inputs: dict[str, torch.Tensor], **privileged) -> dict[str, torch.Tensor]:
+    def predict(self, inputs: dict[str, torch.Tensor], **privileged) -> WaypointOutput:
         extra = set(inputs) - set(INPUT_KEYS)
         if extra:
             raise TypeError(
@@ -51,6 +76,7 @@ class WaypointModel(nn.Module):
         return self(**inputs, **privileged)
 
 
+@register_model("plain")
 class PlainModel(WaypointModel):
     """The plain waypoint-only RGB baseline: ρ(e, r) attends to the visual tokens."""
 
@@ -61,13 +87,14 @@ class PlainModel(WaypointModel):
         self.rho = Conditioning(d, cfg.planner.dropout)
         self.planner = Planner(cfg.planner, cfg.horizon)
 
-    def forward(self, images, ego, command, target_point) -> dict[str, torch.Tensor]:
+    def forward(self, images, ego, command, target_point) -> WaypointOutput:
         tokens = self.encoder(images)
         q = self.rho(ego, command, target_point)
         wp, c = self.planner(q, tokens)
         return {"waypoints": wp, "latent": c}
 
 
+@register_model("student")
 class StudentModel(WaypointModel):
     """The student interface: slots, their heads, the selector's hard TopK, the dynamics
     head, η, and the planner over the selected actor-future tokens."""
@@ -99,7 +126,7 @@ class StudentModel(WaypointModel):
         self.eta = mlp([d + fut, d, d], p.dropout)
         self.planner = Planner(p, cfg.horizon)
 
-    def forward(self, images, ego, command, target_point) -> dict[str, torch.Tensor]:
+    def forward(self, images, ego, command, target_point) -> StudentOutput:
         cfg = self.cfg
         tokens = self.encoder(images)
         q = self.rho(ego, command, target_point)
@@ -110,11 +137,11 @@ class StudentModel(WaypointModel):
         slots = {
             "objectness": h["objectness"](o).squeeze(-1),
             "class": h["class"](o),
-            "centre": h["centre"](o) * 20.0,
+            "centre": h["centre"](o) * CENTRE_SCALE_M,
             "size": nn.functional.softplus(h["size"](o)),
             "heading": h["heading"](o),
-            "velocity": h["velocity"](o) * 5.0,
-            "depth": nn.functional.softplus(h["depth"](o)).squeeze(-1) * 10.0,
+            "velocity": h["velocity"](o) * VELOCITY_SCALE_MPS,
+            "depth": nn.functional.softplus(h["depth"](o)).squeeze(-1) * DEPTH_SCALE_M,
             "view": h["view"](o),
             "box": torch.sigmoid(h["box"](o)),
         }
@@ -136,19 +163,23 @@ class StudentModel(WaypointModel):
         }
 
 
+@register_model("sim_state", use_lights=True)
+@register_model("sim_state_ru")
+@register_model("sim_state_dyn", use_futures=True, use_lights=True)
 class SimStateModel(WaypointModel):
     """φ_obj(A_t): the exact actor table as tokens for the same conditioning and planner
-    (non-deployable). With ``use_futures`` it also sees the actors' true futures (the
-    actor-dynamics diagnostic)."""
+    (non-deployable). With ``use_lights`` the privileged table also holds the traffic
+    lights (stop line, state, whether it governs the ego), as LMDrive logs them; with
+    ``use_futures`` the actors' true futures (the actor-dynamics diagnostic)."""
 
-    deployable = False
-
-    def __init__(self, cfg: ModelConfig, use_futures: bool = False):
+    def __init__(self, cfg: ModelConfig, use_futures: bool = False, use_lights: bool = False):
         super().__init__(cfg)
         d = cfg.planner.hidden
-        self.use_futures = use_futures
+        self.use_futures, self.use_lights = use_futures, use_lights
         extra = cfg.actor_horizon * (FUTURE_FEATURES + 1) if use_futures else 0
         self.phi = mlp([ACTOR_FEATURES + N_CLASSES + extra, d, d], cfg.planner.dropout)
+        if use_lights:
+            self.phi_light = mlp([LIGHT_FEATURES, d, d], cfg.planner.dropout)
         self.rho = Conditioning(d, cfg.planner.dropout)
         self.planner = Planner(cfg.planner, cfg.horizon)
 
@@ -175,14 +206,21 @@ class SimStateModel(WaypointModel):
         actor_mask,
         actor_future=None,
         actor_future_mask=None,
-    ) -> dict[str, torch.Tensor]:
+        lights=None,
+        light_mask=None,
+    ) -> WaypointOutput:
         del images  # the simulator-state path does not look at the cameras
         q = self.rho(ego, command, target_point)
         tok = self.tokens(actors, actor_class, actor_future, actor_future_mask)
-        wp, c = self.planner(q, tok, pad=~actor_mask)
+        pad = ~actor_mask
+        if self.use_lights:
+            tok = torch.cat([tok, self.phi_light(lights)], dim=1)
+            pad = torch.cat([pad, ~light_mask], dim=1)
+        wp, c = self.planner(q, tok, pad=pad)
         return {"waypoints": wp, "latent": c}
 
 
+@register_model("oracle")
 class OracleSelectedModel(SimStateModel):
     """The oracle sidecar-selected actor diagnostic: the planner sees the exact current
     states of the sidecar's top-K actors instead of model-selected slots."""
@@ -197,6 +235,7 @@ class OracleSelectedModel(SimStateModel):
         return {"waypoints": wp, "latent": c}
 
 
+@register_model("ego_status")
 class EgoStatusModel(WaypointModel):
     """The "blind" reference: waypoints from ego state and route alone."""
 
@@ -205,7 +244,7 @@ class EgoStatusModel(WaypointModel):
         d = cfg.planner.hidden
         self.net = mlp([EGO_ROUTE_DIM, d, d, 2 * cfg.horizon], cfg.planner.dropout)
 
-    def forward(self, images, ego, command, target_point) -> dict[str, torch.Tensor]:
+    def forward(self, images, ego, command, target_point) -> WaypointOutput:
         del images
         wp = self.net(ego_route_features(ego, command, target_point)).view(
             ego.shape[0], self.cfg.horizon, 2
@@ -213,48 +252,29 @@ class EgoStatusModel(WaypointModel):
         return {"waypoints": wp}
 
 
+@register_model("const_vel")
 class ConstantVelocityModel(WaypointModel):
     """The constant-velocity reference: straight ahead at the current speed; no parameters."""
 
-    def forward(self, images, ego, command, target_point) -> dict[str, torch.Tensor]:
+    def forward(self, images, ego, command, target_point) -> WaypointOutput:
         del images, command, target_point
-        dt = WAYPOINT_STRIDE / FRAME_RATE_HZ
-        t = torch.arange(1, self.cfg.horizon + 1, device=ego.device, dtype=ego.dtype) * dt
+        t = torch.arange(1, self.cfg.horizon + 1, device=ego.device, dtype=ego.dtype)
+        t = t * WAYPOINT_STEP_S
         x = ego[:, :1] * t[None]
         return {"waypoints": torch.stack([x, torch.zeros_like(x)], dim=-1)}
 
 
-CAMERA_FREE = ("sim_state", "sim_state_dyn", "oracle", "ego_status", "const_vel")
-
-
 def looks_at_cameras(interface: str) -> bool:
     """Whether the interface's model reads ``images`` (the others never get them decoded)."""
-    return interface not in CAMERA_FREE
+    return get_interface(interface).looks_at_cameras
 
 
 def build_model(cfg: ModelConfig) -> WaypointModel:
-    return {
-        "plain": PlainModel,
-        "student": StudentModel,
-        "sim_state": SimStateModel,
-        "sim_state_dyn": lambda c: SimStateModel(c, use_futures=True),
-        "oracle": OracleSelectedModel,
-        "ego_status": EgoStatusModel,
-        "const_vel": ConstantVelocityModel,
-    }[cfg.interface](cfg)
+    return _MODELS[cfg.interface](cfg)
 
 
 def privileged_inputs(
     cfg: ModelConfig, sidecar: dict[str, torch.Tensor]
 ) -> dict[str, torch.Tensor]:
     """The simulator-state keys a non-deployable model takes (empty for deployable ones)."""
-    if cfg.interface in ("sim_state",):
-        return {k: sidecar[k] for k in ("actors", "actor_class", "actor_mask")}
-    if cfg.interface == "sim_state_dyn":
-        return {
-            k: sidecar[k]
-            for k in ("actors", "actor_class", "actor_mask", "actor_future", "actor_future_mask")
-        }
-    if cfg.interface == "oracle":
-        return {k: sidecar[k] for k in ("actors", "actor_class", "actor_mask", "selected")}
-    return {}
+    return {k: sidecar[k] for k in cfg.capabilities.privileged_keys}

@@ -3,17 +3,22 @@ are their own functions."""
 
 from __future__ import annotations
 
+import math
+
 import lightning as L
 import torch
 from torchmetrics import MetricCollection
 
 from lit_modules.config import ConfigError, EncoderConfig, LossWeights, ModelConfig, PlannerConfig
+from lit_modules.diagnostics import ActorInterfaceHealth, slot_report
 from lit_modules.losses import compute_losses
 from lit_modules.metrics import ADE, FDE, HorizonL2, horizon_names
 from lit_modules.models import build_model, privileged_inputs
 from lit_modules.provenance import provenance
 
 CHECKPOINT_KEY = "ru_sidecar"
+RNG_KEY = "ru_sidecar_rng"
+LR_SCHEDULES = ("constant", "cosine")
 
 
 class LadderModule(L.LightningModule):
@@ -27,6 +32,9 @@ class LadderModule(L.LightningModule):
         losses: λ of every term; 0 disables a term, never a module.
         n_slots, k: actor slots N and selected actors K.
         lr, weight_decay: AdamW.
+        lr_schedule: ``constant`` (the paper) or ``cosine``: linear warm-up over
+            ``warmup_steps``, then cosine decay to 0 at ``trainer.max_steps``.
+        warmup_steps: warm-up steps of the cosine schedule.
     """
 
     def __init__(
@@ -40,6 +48,8 @@ class LadderModule(L.LightningModule):
         k: int = 5,
         lr: float = 2e-4,
         weight_decay: float = 1e-4,
+        lr_schedule: str = "constant",
+        warmup_steps: int = 0,
     ):
         super().__init__()
         self.cfg = ModelConfig(
@@ -51,13 +61,43 @@ class LadderModule(L.LightningModule):
             n_slots=n_slots,
             k=k,
         )
+        if lr_schedule not in LR_SCHEDULES:
+            raise ConfigError(
+                f"unknown lr_schedule {lr_schedule!r}; choose one of {', '.join(LR_SCHEDULES)}"
+            )
         self.lr, self.weight_decay = lr, weight_decay
+        self.lr_schedule, self.warmup_steps = lr_schedule, warmup_steps
         self.model = build_model(self.cfg)
         self.save_hyperparameters(
-            {"model_config": self.cfg.to_dict(), "lr": lr, "weight_decay": weight_decay}
+            {
+                "model_config": self.cfg.to_dict(),
+                "lr": lr,
+                "weight_decay": weight_decay,
+                "lr_schedule": lr_schedule,
+                "warmup_steps": warmup_steps,
+            }
         )
         self.val_metrics = self._metrics("val/")
+        # The actor interface's health, logged at every validation (student interface).
+        self.val_health = (
+            ActorInterfaceHealth(self.cfg.k) if self.cfg.capabilities.has_slots else None
+        )
         self.run_config: dict | None = None
+
+    @classmethod
+    def from_config(cls, cfg: ModelConfig, **optimisation) -> LadderModule:
+        """The module of a typed config (checkpoints and evaluation rebuild it this way; the
+        flat signature above is what LightningCLI and the YAML configs fill)."""
+        return cls(
+            config_id=cfg.config_id,
+            interface=cfg.interface,
+            encoder=cfg.encoder,
+            planner=cfg.planner,
+            losses=cfg.losses,
+            n_slots=cfg.n_slots,
+            k=cfg.k,
+            **optimisation,
+        )
 
     def _metrics(self, prefix: str) -> MetricCollection:
         return MetricCollection(
@@ -73,7 +113,7 @@ class LadderModule(L.LightningModule):
         teacher = getattr(dm, "teacher", "none")
         if self.cfg.losses.uses_teacher() and teacher == "none":
             raise ConfigError(
-                f"config {self.cfg.config_id!r} has teacher losses (λ_wpd/λ_final/λ_fwdT/λ_lat) but the data "
+                f"config {self.cfg.config_id!r} has teacher losses (λ_wpd/λ_final/λ_fwdT) but the data "
                 "provides no teacher targets: set data.teacher to valid or shuffled and data.teacher_file "
                 "to the export of python -m lit_modules.export_teacher"
             )
@@ -81,10 +121,6 @@ class LadderModule(L.LightningModule):
             raise ConfigError(
                 f"data.teacher={teacher!r} but config {self.cfg.config_id!r} has no teacher loss; "
                 "set data.teacher to none or use a teacher-aligned configuration"
-            )
-        if self.cfg.losses.lat > 0:
-            raise ConfigError(
-                "λ_lat > 0 needs teacher latents, which the teacher export does not provide; set losses.lat to 0"
             )
         if not self.cfg.deployable and not getattr(dm, "sidecar_in_eval", True):
             raise ConfigError(
@@ -113,6 +149,8 @@ class LadderModule(L.LightningModule):
         out = self(batch)
         t = batch["targets"]
         self.val_metrics.update(out["waypoints"], t["waypoints"], t["waypoint_mask"])
+        if self.val_health is not None and "sidecar" in batch:
+            self.val_health.update(slot_report(out, batch["sidecar"]))
 
     def on_validation_epoch_end(self) -> None:
         values = self.val_metrics.compute()
@@ -121,9 +159,25 @@ class LadderModule(L.LightningModule):
         for name, v in zip(horizon_names(self.cfg.horizon), values["val/horizon"], strict=True):
             self.log(f"val/{name}", v)
         self.val_metrics.reset()
+        if self.val_health is not None and self.val_health.update_count:
+            for name, v in self.val_health.compute().items():
+                self.log(f"val_actor/{name}", v.float())
+            self.val_health.reset()
 
     def configure_optimizers(self):
-        return torch.optim.AdamW(self.parameters(), lr=self.lr, weight_decay=self.weight_decay)
+        opt = torch.optim.AdamW(self.parameters(), lr=self.lr, weight_decay=self.weight_decay)
+        if self.lr_schedule == "constant":
+            return opt
+        total = max(1, int(self.trainer.estimated_stepping_batches))
+        warm = max(0, min(self.warmup_steps, total - 1))
+
+        def factor(step: int) -> float:
+            if step < warm:
+                return (step + 1) / warm
+            return 0.5 * (1.0 + math.cos(math.pi * min(1.0, (step - warm) / max(1, total - warm))))
+
+        sched = torch.optim.lr_scheduler.LambdaLR(opt, factor)
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
 
     # --- checkpoints ---------------------------------------------------------------------
 
@@ -133,8 +187,13 @@ class LadderModule(L.LightningModule):
             "run_config": self.run_config,
             "provenance": provenance(self.trainer if self._trainer is not None else None),
         }
+        # With the loader's position (ResumableLoader), the random streams make a resumed
+        # fit continue exactly where the interrupted one was (dropout masks included).
+        checkpoint[RNG_KEY] = rng_states()
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
+        if RNG_KEY in checkpoint:
+            set_rng_states(checkpoint[RNG_KEY])
         saved = (checkpoint.get(CHECKPOINT_KEY) or {}).get("model_config")
         if saved is None:
             raise ConfigError(
@@ -147,3 +206,34 @@ class LadderModule(L.LightningModule):
                 f"from this run's {self.cfg.config_id!r} in {', '.join(diff)}; resume with the same --config or "
                 "start a new run directory"
             )
+
+
+def rng_states() -> dict:
+    """Python's, NumPy's and torch's (CPU and every CUDA device) random states."""
+    import random
+
+    import numpy as np
+
+    name, keys, pos, has_gauss, cached = np.random.get_state()
+    states = {
+        "python": random.getstate(),
+        # Tensors and plain numbers only: checkpoints load with torch's weights_only.
+        "numpy": [name, torch.from_numpy(keys.astype(np.int64)), pos, has_gauss, cached],
+        "torch": torch.get_rng_state(),
+    }
+    if torch.cuda.is_available():
+        states["cuda"] = torch.cuda.get_rng_state_all()
+    return states
+
+
+def set_rng_states(states: dict) -> None:
+    import random
+
+    import numpy as np
+
+    random.setstate(states["python"])
+    name, keys, pos, has_gauss, cached = states["numpy"]
+    np.random.set_state((name, keys.numpy().astype(np.uint32), pos, has_gauss, cached))
+    torch.set_rng_state(states["torch"])
+    if "cuda" in states and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(states["cuda"])

@@ -8,72 +8,121 @@ drift apart.
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
 
 from datamodules.splits import PAPER_RATIO
+from lit_modules.interfaces import get_interface
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 RU = {"obj": 1.0, "attr": 0.5, "sel": 1.0, "dyn": 1.0}
 TEACHER = {"wpd": 0.05, "final": 0.05}
 
-# id -> (paper row name, interface, λ (beyond λ_wp = 1), teacher targets)
-LADDER: dict[str, tuple[str, str, dict[str, float], str]] = {
-    "plain_wp": ("Plain waypoint-only RGB", "plain", {}, "none"),
-    "fwd_final": ("Forward/final weighted RGB", "plain", {"fwd": 0.5}, "none"),
-    "shuffled_teacher": (
+
+@dataclass(frozen=True)
+class LadderRow:
+    """One row of the control ladder.
+
+    Args:
+        id: the config id (``configs/<preset>/<id>.yaml``, records, report rows).
+        name: the row's name in the paper's table (``†``: non-deployable diagnostic).
+        interface: the model interface (``lit_modules.models``).
+        lambdas: loss weights beyond λ_wp = 1.
+        teacher: teacher targets: ``none``, ``valid`` or ``shuffled``.
+        control: the row it is paired against in the route-paired comparison beyond the
+            baseline (RU-sidecar rows: the matched waypoint student of the same teacher
+            regime), or ``None``.
+        in_paper: a row of the paper's table (the others are references reported with it).
+    """
+
+    id: str
+    name: str
+    interface: str
+    lambdas: dict[str, float] = field(default_factory=dict)
+    teacher: str = "none"
+    control: str | None = None
+    in_paper: bool = True
+
+    @property
+    def needs_teacher(self) -> bool:
+        return self.teacher != "none"
+
+
+_ROWS = (
+    LadderRow("plain_wp", "Plain waypoint-only RGB", "plain"),
+    LadderRow("fwd_final", "Forward/final weighted RGB", "plain", {"fwd": 0.5}),
+    LadderRow(
+        "shuffled_teacher",
         "Shuffled-teacher control",
         "student",
         {"fwd": 0.5, **TEACHER},
         "shuffled",
     ),
-    "wp_student": ("Waypoint student, no teacher (matched ctrl.)", "student", {"fwd": 0.5}, "none"),
-    "wp_student_teacher": (
+    LadderRow(
+        "wp_student", "Waypoint student, no teacher (matched ctrl.)", "student", {"fwd": 0.5}
+    ),
+    LadderRow(
+        "wp_student_teacher",
         "Waypoint student, teacher-aligned",
         "student",
         {"fwd": 0.5, **TEACHER},
         "valid",
     ),
-    "ru_sidecar": ("RU-sidecar, no teacher", "student", {**RU, "fwd": 0.5}, "none"),
-    "ru_no_dyn": (
+    LadderRow(
+        "ru_sidecar",
+        "RU-sidecar, no teacher",
+        "student",
+        {**RU, "fwd": 0.5},
+        control="wp_student",
+    ),
+    LadderRow(
+        "ru_no_dyn",
         "RU-sidecar, no actor-future loss",
         "student",
         {**RU, "dyn": 0.0, "fwd": 0.5},
-        "none",
+        control="wp_student",
     ),
-    "ru_no_sel": (
+    LadderRow(
+        "ru_no_sel",
         "RU-sidecar, no selector loss",
         "student",
         {**RU, "sel": 0.0, "fwd": 0.5},
-        "none",
+        control="wp_student",
     ),
-    "ru_sidecar_teacher": (
+    LadderRow(
+        "ru_sidecar_teacher",
         "RU-sidecar, teacher-aligned",
         "student",
         {**RU, "fwd": 0.5, **TEACHER},
         "valid",
+        control="wp_student_teacher",
     ),
-    "oracle_selected": (
-        "Oracle sidecar-selected actor diagnostic†",
-        "oracle",
+    LadderRow(
+        "oracle_selected", "Oracle sidecar-selected actor diagnostic†", "oracle", {"fwd": 0.5}
+    ),
+    LadderRow(
+        "sim_state_dyn", "Simulator-state actor-dynamics diagnostic†", "sim_state_dyn", {"fwd": 0.5}
+    ),
+    # Not rows of the paper's table but needed by, or reported with, it.
+    LadderRow("sim_state", "Simulator-state teacher†", "sim_state", {"fwd": 0.5}, in_paper=False),
+    LadderRow(
+        "sim_state_ru",
+        "Simulator-state, road users only†",
+        "sim_state_ru",
         {"fwd": 0.5},
-        "none",
+        in_paper=False,
     ),
-    "sim_state_dyn": (
-        "Simulator-state actor-dynamics diagnostic†",
-        "sim_state_dyn",
-        {"fwd": 0.5},
-        "none",
-    ),
-}
-# Not rows of the paper's table but needed by, or reported with, it.
-EXTRA: dict[str, tuple[str, str, dict[str, float], str]] = {
-    "sim_state": ("Simulator-state teacher†", "sim_state", {"fwd": 0.5}, "none"),
-    "ego_status": ("Ego-status only (blind)", "ego_status", {}, "none"),
-    "const_vel": ("Constant velocity", "const_vel", {}, "none"),
-}
-ALL = {**LADDER, **EXTRA}
+    LadderRow("ego_status", "Ego-status only (blind)", "ego_status", in_paper=False),
+    LadderRow("const_vel", "Constant velocity", "const_vel", in_paper=False),
+)
+ALL: dict[str, LadderRow] = {r.id: r for r in _ROWS}
+BASELINE = "plain_wp"  # every relative reduction and route-paired Δ is against it
+PRIMARY = "ru_sidecar"  # the row of the paper's main claim
+CONTROL = ALL[PRIMARY].control  # its matched control
+LADDER = {k: r for k, r in ALL.items() if r.in_paper}
+EXTRA = {k: r for k, r in ALL.items() if not r.in_paper}
 TEACHER_CONFIG = "sim_state"
 TEACHER_FILE = "teacher.parquet"
 
@@ -103,16 +152,20 @@ PRESETS = {
             "max_steps": 50000,
             "max_epochs": 12,
             "precision": "bf16-mixed",
-            "val_check_interval": 1.0,
-            "check_val_every_n_epoch": 1,
+            # Full validation every 2k steps (not only at epoch ends, ~25.6k steps apart at
+            # batch 128), so best-by-validation and plateau stopping act within 50k steps.
+            "val_check_interval": 2000,
+            "check_val_every_n_epoch": None,
         },
         "run": {
             "checkpoint_every_n_steps": 1000,
-            "subset_val_every_n_steps": 2000,
+            "subset_val_every_n_steps": 1000,
             "early_stop_patience": 4,
         },
         # What one fit declares to the ladder's Ray scheduler (per device).
         "resources": {"num_cpus": 8, "num_gpus": 1},
+        # The paper's recipe: constant learning rate, sidecar regression in metres.
+        "recipe": {"lr_schedule": "constant", "warmup_steps": 0, "scaled_sidecar_losses": False},
     },
     "cpu": {
         "encoder": {"backbone": "mobilenetv3_small_050"},
@@ -151,13 +204,15 @@ PRESETS = {
         },
         # Two single-threaded fits side by side train 1.4x faster than one on both cores.
         "resources": {"num_cpus": 1, "num_gpus": 0},
+        "recipe": {"lr_schedule": "constant", "warmup_steps": 0, "scaled_sidecar_losses": False},
     },
 }
 
 
 def render(config_id: str, preset: str, seed: int = 0) -> dict:
     """The full LightningCLI config of one ladder row in one preset."""
-    _, interface, lambdas, teacher = ALL[config_id]
+    row = ALL[config_id]
+    interface, lambdas, teacher = row.interface, row.lambdas, row.teacher
     p = PRESETS[preset]
     losses = {
         "wp": 1.0,
@@ -166,14 +221,14 @@ def render(config_id: str, preset: str, seed: int = 0) -> dict:
         "sel": 0.0,
         "dyn": 0.0,
         "fwd": 0.0,
-        "lat": 0.0,
         "wpd": 0.0,
         "final": 0.0,
         "fwdT": 0.0,
         "sel_rank": 0.0,
+        "scaled": p["recipe"]["scaled_sidecar_losses"],
     }
     losses.update(lambdas)
-    if interface == "const_vel":
+    if not get_interface(interface).trainable:
         losses["wp"] = 0.0  # nothing to train
     data = {
         **p["data"],
@@ -214,6 +269,8 @@ def render(config_id: str, preset: str, seed: int = 0) -> dict:
             "k": 5,
             "lr": 2.0e-4,
             "weight_decay": 1.0e-4,
+            "lr_schedule": p["recipe"]["lr_schedule"],
+            "warmup_steps": p["recipe"]["warmup_steps"],
         },
         "data": data,
         "run": {**p["run"], "resume": True},
@@ -221,7 +278,7 @@ def render(config_id: str, preset: str, seed: int = 0) -> dict:
 
 
 def header(config_id: str, preset: str) -> str:
-    name = ALL[config_id][0]
+    name = ALL[config_id].name
     return f"# {name} ({config_id}), {preset} preset. Written by python -m lit_modules.presets.\n"
 
 

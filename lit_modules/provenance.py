@@ -2,11 +2,8 @@
 
 from __future__ import annotations
 
-import hashlib
-
 import torch
 
-from datamodules.constants import generator_hash
 from datamodules.provenance import git_revision, versions
 
 
@@ -19,18 +16,9 @@ def device_name() -> str:
 
 
 def dataset_fingerprint(datamodule) -> dict:
-    """Which data a run saw: its root, splits (route names hashed), label generator hash."""
-    if datamodule is None or not getattr(datamodule, "datasets", None):
-        return {}
-    splits = {}
-    for name, ds in datamodule.datasets.items():
-        names = sorted(r.info.name for r in ds.routes)
-        splits[name] = {
-            "routes": len(names),
-            "samples": len(ds),
-            "routes_sha1": hashlib.sha1("\n".join(names).encode()).hexdigest()[:16],
-        }
-    return {"root": str(datamodule.root), "generator_hash": generator_hash(), "splits": splits}
+    """Which data a run saw (the DataModule's own fingerprint), or nothing."""
+    fingerprint = getattr(datamodule, "fingerprint", None)
+    return fingerprint() if callable(fingerprint) else {}
 
 
 def provenance(trainer=None) -> dict:

@@ -7,9 +7,11 @@ import argparse
 import sys
 from pathlib import Path
 
-from reports.analysis import RecordsError, analyze, write_results
+from datamodules.errors import command
+from reports.analysis import analyze, write_results
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m reports", description=__doc__)
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -23,20 +25,16 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--out", type=Path, required=True)
     b.add_argument("--gallery", type=int, default=6, help="best, worst and random samples each")
     args = p.parse_args(argv)
-    try:
-        if args.cmd == "analyze":
-            results = analyze(args.records, args.split)
-            write_results(results, args.out)
-            print(f"wrote {args.out} ({len(results['main'])} configurations)")
-            return 0
-        from reports.build import build_report
-
-        index = build_report(args.results, args.records, args.out, gallery=args.gallery)
-        print(f"wrote {index}")
+    if args.cmd == "analyze":
+        results = analyze(args.records, args.split)
+        write_results(results, args.out)
+        print(f"wrote {args.out} ({len(results['main'])} configurations)")
         return 0
-    except RecordsError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    from reports.build import build_report
+
+    index = build_report(args.results, args.records, args.out, gallery=args.gallery)
+    print(f"wrote {index}")
+    return 0
 
 
 if __name__ == "__main__":

@@ -18,10 +18,18 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from lit_modules.presets import ALL
+from datamodules.errors import UserError
+from lit_modules.presets import ALL, BASELINE, CONTROL, PRIMARY
+from lit_modules.records import (
+    DYN_COLUMNS,
+    DYN_CV_COLUMNS,
+    OWN_HITS,
+    SELECTOR_COUNTS,
+    SLOT_LISTS,
+    SLOT_SPREADS,
+    TAG_COLUMNS,
+)
 
-BASELINE = "plain_wp"
-CONTROL = "wp_student"
 BOOTSTRAP_RESAMPLES = 10_000
 BOOTSTRAP_SEED = 0
 SLICES = ("all", "1-3 valid actors", ">=4 valid actors", "VRU present", "high relevance present")
@@ -40,20 +48,18 @@ COLUMNS = [
     "n_sidecar_selected",
     "n_sidecar_selected_relevant",
 ]
-DIAG = (
-    "sel_relevant",
-    "sel_hits@3",
-    "sel_top@3",
-    "sel_hits@5",
-    "sel_top@5",
-    "dyn_ade_sum",
-    "dyn_ade_n",
-    "dyn_fde_sum",
-    "dyn_fde_n",
-)
+DIAG = (*SELECTOR_COUNTS, *OWN_HITS, *DYN_COLUMNS, *DYN_CV_COLUMNS, *SLOT_SPREADS)
+OPTIONAL = (*DIAG, *SLOT_LISTS, *TAG_COLUMNS, "n_actors_20m")
+# The gates a benchmark must pass before it can test the paper's claim (fractions).
+GATES = {
+    "vision_headroom": 0.25,  # plain_wp's FDE below ego_status's
+    "privileged_headroom": 0.40,  # sim_state's FDE below plain_wp's
+    "slot_diversity": 0.50,  # RU-sidecar's slot spread against the actors'
+    "recall@5_own": 0.70,  # RU-sidecar's own top 5 over all relevant actors
+}
 
 
-class RecordsError(ValueError):
+class RecordsError(UserError, ValueError):
     """Records that cannot be analysed; the message names the file or configuration."""
 
 
@@ -80,7 +86,7 @@ def _read(path: Path, split: str) -> RecordSet | None:
     if missing:
         raise RecordsError(f"{path}: not an evaluation record file (missing columns {missing})")
     horizon = sorted((c for c in names if c.startswith("l2_h")), key=lambda c: int(c[4:]))
-    cols = COLUMNS + horizon + [c for c in DIAG if c in names]
+    cols = COLUMNS + horizon + [c for c in OPTIONAL if c in names]
     t = pf.read(columns=cols)
     splits = set(t.column("split").unique().to_pylist())
     configs = set(t.column("config").unique().to_pylist())
@@ -98,8 +104,11 @@ def _read(path: Path, split: str) -> RecordSet | None:
     extra = {
         c: t.column(c).to_numpy(zero_copy_only=False)
         for c in cols
-        if c not in ("sample_id", "route_id", "config", "seed", "split")
+        if c not in ("sample_id", "route_id", "config", "seed", "split", *SLOT_LISTS)
     }
+    for c in SLOT_LISTS:
+        if c in cols:
+            extra[c] = np.asarray(t.column(c).to_pylist(), dtype=object)
     return RecordSet(
         config=configs.pop(),
         seed=int(seeds.pop()),
@@ -260,27 +269,61 @@ def _reduction(ref: float | None, value: float | None) -> float | None:
     return (ref - value) / ref
 
 
-def analyze(directory: Path | str, split: str = "test") -> dict:
-    """Every quantity of ``results.json`` from the records under ``directory``."""
+@dataclass(frozen=True)
+class Aligned:
+    """Validated, aligned records and what every table needs from them."""
+
+    sets: dict[tuple[str, int], RecordSet]
+    seeds: dict[str, list[int]]
+    order: list[str]
+    route_idx: np.ndarray
+    n_routes: int
+
+    @property
+    def ref(self) -> RecordSet:
+        return next(iter(self.sets.values()))
+
+    def fde_over_seeds(self, config: str, mask: np.ndarray | None = None) -> float | None:
+        """Mean over seeds of the config's FDE on ``mask`` (all samples by default)."""
+        if mask is not None and not mask.any():
+            return None
+        return float(
+            np.mean(
+                [
+                    _nanmean(
+                        self.sets[(config, s)].fde
+                        if mask is None
+                        else self.sets[(config, s)].fde[mask]
+                    )
+                    for s in self.seeds[config]
+                ]
+            )
+        )
+
+
+def align(directory: Path | str, split: str) -> Aligned:
     sets = load_records(directory, split)
     seeds = check_seeds(sets)
     order = [c for c in ALL if c in seeds] + sorted(c for c in seeds if c not in ALL)
-    ref = next(iter(sets.values()))
-    encoded = pc.dictionary_encode(ref.route_id)
+    encoded = pc.dictionary_encode(next(iter(sets.values())).route_id)
     route_idx = encoded.indices.to_numpy(zero_copy_only=False).astype(np.int64)
-    n_routes = len(encoded.dictionary)
+    return Aligned(sets, seeds, order, route_idx, len(encoded.dictionary))
+
+
+def main_table(a: Aligned) -> list[dict]:
+    """ADE/FDE mean ± std over seeds, and the seed-wise FDE reduction against the baseline."""
     per_seed = {
         (c, s): {
-            "ade": _nanmean(sets[(c, s)].ade),
-            "fde": _nanmean(sets[(c, s)].fde),
-            "fde_route": _nanmean(route_means(sets[(c, s)].fde, route_idx, n_routes)),
+            "ade": _nanmean(a.sets[(c, s)].ade),
+            "fde": _nanmean(a.sets[(c, s)].fde),
+            "fde_route": _nanmean(route_means(a.sets[(c, s)].fde, a.route_idx, a.n_routes)),
         }
-        for c in order
-        for s in seeds[c]
+        for c in a.order
+        for s in a.seeds[c]
     }
-    main = []
-    for c in order:
-        ss = seeds[c]
+    rows = []
+    for c in a.order:
+        ss = a.seeds[c]
         ade = [per_seed[(c, s)]["ade"] for s in ss]
         fde = [per_seed[(c, s)]["fde"] for s in ss]
         red = None
@@ -293,10 +336,10 @@ def analyze(directory: Path | str, split: str = "test") -> dict:
                     ]
                 )
             )
-        main.append(
+        rows.append(
             {
                 "config": c,
-                "name": ALL.get(c, (c,))[0],
+                "name": ALL[c].name if c in ALL else c,
                 "seeds": ss,
                 "ade_mean": float(np.mean(ade)),
                 "ade_std": _std(ade),
@@ -308,74 +351,203 @@ def analyze(directory: Path | str, split: str = "test") -> dict:
                 ),
             }
         )
-    route_paired = [
-        paired(sets, c, BASELINE, seeds[BASELINE], route_idx, n_routes)
-        for c in order
-        if c != BASELINE
+    return rows
+
+
+def controls_of(a: Aligned) -> list[tuple[str, str]]:
+    """(row, its matched control) from the ladder table, where both have records."""
+    return [
+        (c, ALL[c].control)
+        for c in a.order
+        if c in ALL
+        and ALL[c].control in a.seeds
+        and set(a.seeds[ALL[c].control]) <= set(a.seeds[c])
     ]
-    vs_control = []
-    if CONTROL in seeds:
-        vs_control = [
-            paired(sets, c, CONTROL, seeds[CONTROL], route_idx, n_routes)
-            for c in order
-            if c.startswith("ru_") and set(seeds[CONTROL]) <= set(seeds[c])
-        ]
-    masks = slice_masks(ref)
-    slices = []
+
+
+def slices_table(a: Aligned) -> list[dict]:
+    """The paper's actor-conditioned slices, with the primary row against its control and
+    against the baseline."""
+    masks = slice_masks(a.ref)
+    out = []
     for name in SLICES:
         m = masks[name]
-        fde = {
-            c: (
-                float(np.mean([_nanmean(sets[(c, s)].fde[m]) for s in seeds[c]]))
-                if m.any()
-                else None
-            )
-            for c in order
-        }
-        slices.append(
+        fde = {c: a.fde_over_seeds(c, m) for c in a.order}
+        out.append(
             {
                 "slice": name,
                 "samples": int(m.sum()),
                 "fde": fde,
-                "reduction_vs_control": _reduction(fde.get(CONTROL), fde.get("ru_sidecar")),
-                "reduction_vs_baseline": _reduction(fde.get(BASELINE), fde.get("ru_sidecar")),
+                "reduction_vs_control": _reduction(fde.get(CONTROL), fde.get(PRIMARY)),
+                "reduction_vs_baseline": _reduction(fde.get(BASELINE), fde.get(PRIMARY)),
             }
         )
-    horizon = {
-        c: [
-            float(v)
-            for v in np.mean([np.nanmean(sets[(c, s)].l2, axis=0) for s in seeds[c]], axis=0)
-        ]
-        for c in order
+    return out
+
+
+def interactions_table(a: Aligned) -> list[dict]:
+    """FDE by the generator's interaction tags (a sample may carry several)."""
+    cols = a.ref.columns
+    out = []
+    for name in TAG_COLUMNS:
+        if name not in cols:
+            continue
+        m = cols[name].astype(bool)
+        out.append(
+            {
+                "tag": name.removeprefix("tag_"),
+                "samples": int(m.sum()),
+                "share": float(m.mean()) if len(m) else None,
+                "fde": {c: a.fde_over_seeds(c, m) for c in a.order},
+            }
+        )
+    return out
+
+
+def actor_count_bins(n: np.ndarray, parts: int = 4) -> list[tuple[int, int]]:
+    """Integer bins ``[lo, hi]`` of the actor count cut at (about) equal sample shares, so no
+    bin holds most of the samples unless a single count does."""
+    values, counts = np.unique(n, return_counts=True)
+    share = np.cumsum(counts) / len(n)
+    bins, lo, k = [], int(values[0]), 1
+    for i, (v, c) in enumerate(zip(values, share, strict=True)):
+        if c >= k / parts - 1e-12 or i == len(values) - 1:
+            bins.append((lo, int(v)))
+            k = int(c * parts + 1e-9) + 1
+            if i + 1 < len(values):
+                lo = int(values[i + 1])
+    return bins
+
+
+def actor_count_table(a: Aligned) -> list[dict]:
+    """FDE by the number of actors within 20 m, in quartile bins."""
+    if "n_actors_20m" not in a.ref.columns:
+        return []
+    n = a.ref.columns["n_actors_20m"].astype(np.int64)
+    out = []
+    for lo, hi in actor_count_bins(n):
+        m = (n >= lo) & (n <= hi)
+        out.append(
+            {
+                "slice": f"{lo}-{hi} actors within 20 m" if hi > lo else f"{lo} actors within 20 m",
+                "samples": int(m.sum()),
+                "share": float(m.mean()),
+                "fde": {c: a.fde_over_seeds(c, m) for c in a.order},
+            }
+        )
+    return out
+
+
+def _ratio(col: dict, num: str, den: str) -> float:
+    d = np.nansum(col[den].astype(float))
+    return float(np.nansum(col[num].astype(float)) / d) if d > 0 else float("nan")
+
+
+def interface_health(rs: RecordSet) -> dict[str, float]:
+    """A student row's actor-interface diagnostics from its records (one seed)."""
+    col = rs.columns
+    out = {
+        "recall@3": _ratio(col, "sel_hits@3", "sel_relevant"),
+        "recall@5": _ratio(col, "sel_hits@5", "sel_relevant"),
+        "precision@3": _ratio(col, "sel_hits@3", "sel_top@3"),
+        "precision@5": _ratio(col, "sel_hits@5", "sel_top@5"),
+        "dyn_ade": _ratio(col, "dyn_ade_sum", "dyn_ade_n"),
+        "dyn_fde": _ratio(col, "dyn_fde_sum", "dyn_fde_n"),
     }
-    diagnostics = {}
-    for c in order:
-        cols = sets[(c, seeds[c][0])].columns
+    if "own_hits@5" not in col:
+        return out
+    n = len(rs.fde)
+    for k in (3, 5):
+        out[f"recall@{k}_own"] = _ratio(col, f"own_hits@{k}", "n_relevant")
+        out[f"precision@{k}_own"] = float(np.nansum(col[f"own_hits@{k}"].astype(float)) / (k * n))
+    out["dyn_cv_ade"] = _ratio(col, "dyn_cv_ade_sum", "dyn_ade_n")
+    out["dyn_cv_fde"] = _ratio(col, "dyn_cv_fde_sum", "dyn_fde_n")
+    both = np.isfinite(col["slot_spread"].astype(float)) & np.isfinite(
+        col["actor_spread"].astype(float)
+    )
+    spread = col["actor_spread"].astype(float)[both].sum()
+    out["slot_diversity"] = (
+        float(col["slot_spread"].astype(float)[both].sum() / spread) if spread > 0 else float("nan")
+    )
+    err = np.concatenate(
+        [np.asarray(e, dtype=float) for e in col["slot_centre_err"] if e is not None]
+        or [np.zeros(0)]
+    )
+    dist = np.concatenate(
+        [np.asarray(e, dtype=float) for e in col["slot_actor_dist"] if e is not None]
+        or [np.zeros(0)]
+    )
+    for name, m in (("", np.ones(len(err), bool)), ("_20m", dist <= 20.0), ("_50m", dist <= 50.0)):
+        out[f"centre_err_median{name}"] = float(np.median(err[m])) if m.any() else float("nan")
+    out["objectness_auroc"] = _auroc(col["slot_objectness"], col["slot_matched"])
+    return out
+
+
+def _auroc(scores, labels) -> float:
+    """Matched against unmatched slots, by their objectness (torchmetrics' binary AUROC)."""
+    import torch
+    from torchmetrics.functional.classification import binary_auroc
+
+    s = [np.asarray(v, dtype=np.float32) for v in scores if v is not None]
+    y = [np.asarray(v, dtype=bool) for v in labels if v is not None]
+    if not s:
+        return float("nan")
+    s, y = np.concatenate(s), np.concatenate(y)
+    if y.all() or not y.any():
+        return float("nan")
+    return float(binary_auroc(torch.from_numpy(s), torch.from_numpy(y.astype(np.int64))))
+
+
+def diagnostics_table(a: Aligned) -> dict[str, dict[str, float]]:
+    out = {}
+    for c in a.order:
+        cols = a.sets[(c, a.seeds[c][0])].columns
         if "sel_relevant" not in cols or np.all(np.isnan(cols["sel_relevant"].astype(float))):
             continue
-        vals: dict[str, list[float]] = {
-            k: []
-            for k in ("recall@3", "recall@5", "precision@3", "precision@5", "dyn_ade", "dyn_fde")
+        per = [interface_health(a.sets[(c, s)]) for s in a.seeds[c]]
+        out[c] = {k: float(np.nanmean([p[k] for p in per])) for k in per[0]}
+    return out
+
+
+def headroom(main: list[dict]) -> dict:
+    """How much the cameras add to a blind model, and how much exact state adds to the
+    cameras (fractions of FDE; the benchmark's gates)."""
+    fde = {r["config"]: r["fde_mean"] for r in main}
+    out = {
+        "vision_headroom": _reduction(fde.get("ego_status"), fde.get(BASELINE)),
+        "privileged_headroom": _reduction(fde.get(BASELINE), fde.get("sim_state")),
+        "privileged_headroom_road_users": _reduction(fde.get(BASELINE), fde.get("sim_state_ru")),
+        "oracle_headroom": _reduction(fde.get(BASELINE), fde.get("oracle_selected")),
+    }
+    return {k: v for k, v in out.items() if v is not None}
+
+
+def gates(head: dict, diagnostics: dict) -> dict:
+    """Each gate's threshold, value and whether it holds (null: not measured)."""
+    primary = diagnostics.get(PRIMARY, {})
+    values = {
+        "vision_headroom": head.get("vision_headroom"),
+        "privileged_headroom": head.get("privileged_headroom"),
+        "slot_diversity": primary.get("slot_diversity"),
+        "recall@5_own": primary.get("recall@5_own"),
+    }
+    return {
+        name: {
+            "threshold": GATES[name],
+            "value": v,
+            "holds": None if v is None or not math.isfinite(v) else bool(v >= GATES[name]),
         }
-        for s in seeds[c]:
-            col = {
-                k: np.nan_to_num(v.astype(float))
-                for k, v in sets[(c, s)].columns.items()
-                if k in DIAG
-            }
+        for name, v in values.items()
+    }
 
-            def ratio(num, den, col=col):
-                d = col[den].sum()
-                return float(col[num].sum() / d) if d > 0 else float("nan")
 
-            vals["recall@3"].append(ratio("sel_hits@3", "sel_relevant"))
-            vals["recall@5"].append(ratio("sel_hits@5", "sel_relevant"))
-            vals["precision@3"].append(ratio("sel_hits@3", "sel_top@3"))
-            vals["precision@5"].append(ratio("sel_hits@5", "sel_top@5"))
-            vals["dyn_ade"].append(ratio("dyn_ade_sum", "dyn_ade_n"))
-            vals["dyn_fde"].append(ratio("dyn_fde_sum", "dyn_fde_n"))
-        diagnostics[c] = {k: float(np.mean(v)) for k, v in vals.items()}
-    g = sets[(BASELINE, seeds[BASELINE][0])].columns
+def analyze(directory: Path | str, split: str = "test") -> dict:
+    """Every quantity of ``results.json`` from the records under ``directory``."""
+    a = align(directory, split)
+    main = main_table(a)
+    diagnostics = diagnostics_table(a)
+    head = headroom(main)
+    g = a.sets[(BASELINE, a.seeds[BASELINE][0])].columns
     hit = float(g["n_sidecar_selected_relevant"].sum())
     generator = {
         "coverage@5": hit / float(g["n_relevant"].sum()) if g["n_relevant"].sum() else None,
@@ -383,37 +555,65 @@ def analyze(directory: Path | str, split: str = "test") -> dict:
         if g["n_sidecar_selected"].sum()
         else None,
     }
+    return {
+        "main": main,
+        "route_paired": [
+            paired(a.sets, c, BASELINE, a.seeds[BASELINE], a.route_idx, a.n_routes)
+            for c in a.order
+            if c != BASELINE
+        ],
+        "route_paired_vs_control": [
+            paired(a.sets, c, ctrl, a.seeds[ctrl], a.route_idx, a.n_routes)
+            for c, ctrl in controls_of(a)
+        ],
+        "slices": slices_table(a),
+        "interactions": interactions_table(a),
+        "actor_count_slices": actor_count_table(a),
+        "horizon_l2": {
+            c: [
+                float(v)
+                for v in np.mean(
+                    [np.nanmean(a.sets[(c, s)].l2, axis=0) for s in a.seeds[c]], axis=0
+                )
+            ]
+            for c in a.order
+        },
+        "actor_diagnostics": diagnostics,
+        "headroom": head,
+        "gates": gates(head, diagnostics),
+        "generator": generator,
+        "splits": _splits(a, split),
+        "meta": _meta(a, split),
+    }
+
+
+def _splits(a: Aligned, split: str) -> dict:
     splits = {}
     try:
-        base = sets[(BASELINE, seeds[BASELINE][0])]
+        base = a.sets[(BASELINE, a.seeds[BASELINE][0])]
         prov = json.loads(base.metadata.get("train_provenance", "{}") or "{}")
         for name, info in (prov.get("data", {}).get("splits") or {}).items():
             splits[name] = {"routes": info["routes"], "samples": info["samples"]}
     except json.JSONDecodeError:
         pass
-    splits[split] = {"routes": int(n_routes), "samples": len(ref.sample_id)}
+    splits[split] = {"routes": int(a.n_routes), "samples": len(a.ref.sample_id)}
+    return splits
+
+
+def _meta(a: Aligned, split: str) -> dict:
     return {
-        "main": main,
-        "route_paired": route_paired,
-        "route_paired_vs_control": vs_control,
-        "slices": slices,
-        "horizon_l2": horizon,
-        "actor_diagnostics": diagnostics,
-        "generator": generator,
-        "splits": splits,
-        "meta": {
-            "split": split,
-            "baseline": BASELINE,
-            "control": CONTROL,
-            "bootstrap": {"resamples": BOOTSTRAP_RESAMPLES, "seed": BOOTSTRAP_SEED},
-            "records": sorted(rs.path.name for rs in sets.values()),
-            "provenance": {
-                f"{c}_seed{s}": json.loads(rs.metadata.get("train_provenance", "{}") or "{}")
-                for (c, s), rs in sets.items()
-            },
-            "run_configs": {
-                f"{c}_seed{s}": rs.metadata.get("run_config") for (c, s), rs in sets.items()
-            },
+        "split": split,
+        "baseline": BASELINE,
+        "control": CONTROL,
+        "primary": PRIMARY,
+        "bootstrap": {"resamples": BOOTSTRAP_RESAMPLES, "seed": BOOTSTRAP_SEED},
+        "records": sorted(rs.path.name for rs in a.sets.values()),
+        "provenance": {
+            f"{c}_seed{s}": json.loads(rs.metadata.get("train_provenance", "{}") or "{}")
+            for (c, s), rs in a.sets.items()
+        },
+        "run_configs": {
+            f"{c}_seed{s}": rs.metadata.get("run_config") for (c, s), rs in a.sets.items()
         },
     }
 

@@ -9,7 +9,6 @@ temporary name and renamed when complete.
 from __future__ import annotations
 
 import json
-import shutil
 from importlib import resources
 from pathlib import Path
 
@@ -17,11 +16,21 @@ import numpy as np
 import yaml
 from jinja2 import Environment, FileSystemLoader, select_autoescape
 
+from datamodules.files import atomic_directory
+from lit_modules.interfaces import get_interface
 from lit_modules.presets import ALL
-from reports.analysis import BASELINE, CONTROL, load_records, route_means
+from reports.analysis import BASELINE, CONTROL, PRIMARY, load_records, route_means
 from reports.figures import horizon_figure, route_delta_figure, sample_figure
 
 SUMMARY = "experiment.json"
+GATE_NAMES = {
+    "vision_headroom": "Vision headroom (plain RGB vs ego-status only)",
+    "privileged_headroom": "Privileged headroom (simulator state vs plain RGB)",
+    "privileged_headroom_road_users": "Privileged headroom, road users only",
+    "oracle_headroom": "Oracle selected actors vs plain RGB",
+    "slot_diversity": "RU-sidecar slot diversity",
+    "recall@5_own": "RU-sidecar Recall@5 (own top 5)",
+}
 GALLERY_SEED = 0
 
 
@@ -31,7 +40,7 @@ def _env() -> Environment:
 
 
 def _names(configs) -> dict[str, str]:
-    return {c: ALL[c][0] if c in ALL else c for c in configs}
+    return {c: ALL[c].name if c in ALL else c for c in configs}
 
 
 def _route_deltas(sets, results) -> dict[str, np.ndarray]:
@@ -43,7 +52,7 @@ def _route_deltas(sets, results) -> dict[str, np.ndarray]:
     n = len(enc.dictionary)
     seeds = {r["config"]: r["seeds"] for r in results["main"]}
     out = {}
-    for c in ("ru_sidecar", CONTROL, "ru_sidecar_teacher", "oracle_selected"):
+    for c in (PRIMARY, CONTROL, "ru_sidecar_teacher", "oracle_selected"):
         if c in seeds and c != BASELINE:
             d = [
                 route_means(sets[(BASELINE, s)].fde, idx, n) - route_means(sets[(c, s)].fde, idx, n)
@@ -53,94 +62,94 @@ def _route_deltas(sets, results) -> dict[str, np.ndarray]:
     return out
 
 
-def _gallery(sets, config: str, out: Path, per_kind: int) -> list[dict]:
-    """Best, worst and random samples of ``config`` (first seed), drawn as sample sheets."""
-    from datamodules.lmdrive.conventions import VIEWS
-    from lit_modules.export_teacher import datamodule_from_run
-
-    seed = min(s for c, s in sets if c == config)
-    rs = sets[(config, seed)]
-    fde = rs.fde
+def _picks(fde: np.ndarray, per_kind: int) -> list[tuple[str, int]]:
+    """The best, the worst and seeded random samples with a finite FDE."""
     order = np.argsort(np.where(np.isfinite(fde), fde, np.inf), kind="stable")
     finite = order[np.isfinite(fde[order])]
     rng = np.random.default_rng(GALLERY_SEED)
-    picks = [("best", i) for i in finite[:per_kind]] + [
-        ("worst", i) for i in finite[::-1][:per_kind]
-    ]
-    picks += [
-        ("random", i) for i in rng.choice(finite, size=min(per_kind, len(finite)), replace=False)
-    ]
+    picks = [("best", int(i)) for i in finite[:per_kind]]
+    picks += [("worst", int(i)) for i in finite[::-1][:per_kind]]
+    size = min(per_kind, len(finite))
+    return picks + [("random", int(i)) for i in rng.choice(finite, size=size, replace=False)]
+
+
+def _test_split(rs):
+    """The test dataset of the run behind ``rs`` and its sample index, if reachable here."""
+    from datamodules.datamodule import LMDriveDataModule
+
     run_cfg = rs.metadata.get("run_config")
     try:
-        dm = datamodule_from_run(yaml.safe_load(run_cfg) if run_cfg else {})
+        dm = LMDriveDataModule.from_run_config(yaml.safe_load(run_cfg) if run_cfg else {})
         dm.setup("test")
-        ds = dm.datasets.get("test")
-        index = {ds.sample_id(i): i for i in range(len(ds))} if ds is not None else {}
     except Exception:  # the dataset may not be reachable from where the report is built
-        ds, index = None, {}
-    module = None
+        return None, {}
+    ds = dm.datasets.get("test")
+    return ds, ({ds.sample_id(i): i for i in range(len(ds))} if ds is not None else {})
+
+
+def _predict(module, sample) -> tuple[np.ndarray, dict | None]:
+    """The checkpoint's waypoints for one sample, with its selected slots and futures."""
+    import torch
+
+    from datamodules.samples import collate
+
+    with torch.no_grad():
+        res = module(collate([sample]))
+    if "selected" not in res:
+        return res["waypoints"][0].numpy(), None
+    sel = res["selected"][0]
+    return res["waypoints"][0].numpy(), {
+        "centres": res["slots"]["centre"][0, sel].numpy(),
+        "futures": res["futures"][0, :, :, :2].numpy(),
+    }
+
+
+def _gallery(sets, config: str, out: Path, per_kind: int) -> list[dict]:
+    """Best, worst and random samples of ``config`` (first seed), drawn as sample sheets
+    from the route's original images."""
+    import pyarrow.parquet as pq
+    from PIL import Image
+
+    from datamodules.lmdrive.conventions import VIEWS
+
+    rs = sets[(config, min(s for c, s in sets if c == config))]
+    ds, index = _test_split(rs)
     ckpt = rs.metadata.get("checkpoint")
+    module = None
     if ckpt and Path(ckpt).exists():
         from lit_modules.checkpoint import load_module
 
         module, _ = load_module(ckpt)
-    gallery = []
     sample_ids = rs.sample_id.to_pylist()
-    import pyarrow.parquet as pq
-
     recorded = pq.read_table(rs.path, columns=["pred"]).column("pred")
-    for kind, i in picks:
-        sid = sample_ids[int(i)]
-        pred = np.asarray(recorded[int(i)].as_py(), dtype=np.float32)
-        name = f"gallery/{kind}_{int(i)}.png"
-        note = ""
-        views, sidecar, model_out = None, None, None
-        if ds is not None and sid in index:
-            sample = ds[index[sid]]
-            route = ds.routes[ds.refs[index[sid]].route]
-            from PIL import Image
-
-            views = [
-                np.asarray(
-                    Image.open(route.image_file(v, ds.refs[index[sid]].frame)).convert("RGB")
-                )
-                for v in VIEWS
-            ]
-            target = sample["targets"]["waypoints"].numpy()
-            sc = sample.get("sidecar")
-            if sc is not None:
-                sidecar = {k: sc[k].numpy() for k in ("actors", "actor_mask", "selected")}
-            if module is not None:
-                import torch
-
-                from datamodules.samples import collate
-
-                with torch.no_grad():
-                    res = module(collate([sample]))
-                pred = res["waypoints"][0].numpy()
-                if "selected" in res:
-                    sel = res["selected"][0]
-                    model_out = {
-                        "centres": res["slots"]["centre"][0, sel].numpy(),
-                        "futures": res["futures"][0, :, :, :2].numpy(),
-                    }
-            else:
-                note = "checkpoint not found: waypoints from the records"
-        if views is None:
+    gallery = []
+    for kind, i in _picks(rs.fde, per_kind):
+        sid = sample_ids[i]
+        if ds is None or sid not in index:
             continue
+        sample, ref = ds[index[sid]], ds.refs[index[sid]]
+        route = ds.routes[ref.route]
+        views = [
+            np.asarray(Image.open(route.image_file(v, ref.frame)).convert("RGB")) for v in VIEWS
+        ]
+        target = sample["targets"]["waypoints"].numpy()
+        sc = sample.get("sidecar")
+        sidecar = {k: sc[k].numpy() for k in ("actors", "actor_mask", "selected")} if sc else None
+        note, model_out = "", None
+        if module is not None:
+            pred, model_out = _predict(module, sample)
+        else:
+            pred = np.asarray(recorded[i].as_py(), dtype=np.float32)
+            note = "checkpoint not found: waypoints from the records"
         if pred.size != target.size:
             pred = pred.reshape(-1, 2) if pred.size else target * np.nan
+        name = f"gallery/{kind}_{i}.png"
+        title = f"{config} {kind}: {sid}"
         sample_figure(
-            views,
-            pred.reshape(-1, 2),
-            target.reshape(-1, 2),
-            sidecar,
-            model_out,
-            f"{config} {kind}: {sid}",
-            out / name,
+            views, pred.reshape(-1, 2), target.reshape(-1, 2), sidecar, model_out, title, out / name
         )
         gallery.append(
-            {"kind": kind, "sample_id": sid, "fde": float(fde[i]), "image": name, "note": note}
+            {"kind": kind, "sample_id": sid, "fde": float(rs.fde[i]), "image": name, "note": note}
         )
     return gallery
 
@@ -152,75 +161,96 @@ def build_report(
     results = json.loads(results_path.read_text())
     name = name or results_path.parent.name or "experiment"
     out.mkdir(parents=True, exist_ok=True)
-    tmp = out / f".{name}.tmp"
-    shutil.rmtree(tmp, ignore_errors=True)
-    (tmp / "figures").mkdir(parents=True)
     configs = [r["config"] for r in results["main"]]
     names = _names(configs)
     sets = load_records(records_dir, results["meta"]["split"])
-    horizon_figure(results["horizon_l2"], names, tmp / "figures" / "horizon_l2.png")
-    route_delta_figure(_route_deltas(sets, results), names, tmp / "figures" / "route_delta.png")
-    gallery_config = "ru_sidecar" if "ru_sidecar" in configs else configs[0]
-    items = _gallery(sets, gallery_config, tmp, gallery)
-    provenance = {}
-    for run, p in results["meta"].get("provenance", {}).items():
-        provenance[run] = {
+    gallery_config = PRIMARY if PRIMARY in configs else configs[0]
+    with atomic_directory(out / name) as tmp:
+        (tmp / "figures").mkdir()
+        horizon_figure(results["horizon_l2"], names, tmp / "figures" / "horizon_l2.png")
+        route_delta_figure(_route_deltas(sets, results), names, tmp / "figures" / "route_delta.png")
+        items = _gallery(sets, gallery_config, tmp, gallery)
+        html = (
+            _env()
+            .get_template("experiment.html")
+            .render(
+                title=f"{name} — RU-sidecar",
+                root="../",
+                crumb=name,
+                name=name,
+                names=names,
+                gallery=items,
+                gallery_config=names.get(gallery_config, gallery_config),
+                source=str(results_path),
+                **_tables(results, names, configs),
+            )
+        )
+        (tmp / "index.html").write_text(html)
+        (tmp / SUMMARY).write_text(
+            json.dumps(_summary(results, names, name, results_path), indent=1)
+        )
+    write_index(out)
+    return out / name / "index.html"
+
+
+def _tables(results: dict, names: dict, configs: list[str]) -> dict:
+    """The template's tables, from ``results.json``."""
+    provenance = {
+        run: {
             "git_revision": p.get("git_revision", "–"),
             "device": p.get("device", "–"),
             "precision": p.get("precision", "–"),
             "versions": ", ".join(f"{k} {v}" for k, v in p.get("versions", {}).items()),
             "data": _data_summary(p.get("data", {})),
         }
+        for run, p in results["meta"].get("provenance", {}).items()
+    }
     paired = [
         (f"Against {names.get(BASELINE, BASELINE)}", results["route_paired"], "route-paired-table"),
         (
-            f"RU-sidecar against the matched control ({names.get(CONTROL, CONTROL)})",
+            "RU-sidecar rows against their matched control (the waypoint student of the same "
+            "teacher regime)",
             results["route_paired_vs_control"],
             "route-paired-control-table",
         ),
     ]
-    html = (
-        _env()
-        .get_template("experiment.html")
-        .render(
-            title=f"{name} — RU-sidecar",
-            root="../",
-            crumb=name,
-            name=name,
-            meta=results["meta"],
-            main=results["main"],
-            paired=paired,
-            slices=results["slices"],
-            slice_configs=[c for c in (BASELINE, CONTROL, "ru_sidecar") if c in configs],
-            diagnostics=results["actor_diagnostics"],
-            generator=results["generator"],
-            splits=results["splits"],
-            names=names,
-            gallery=items,
-            gallery_config=names.get(gallery_config, gallery_config),
-            provenance=provenance,
-            configs={k: v for k, v in results["meta"].get("run_configs", {}).items() if v},
-            source=str(results_path),
-        )
-    )
-    (tmp / "index.html").write_text(html)
-    deployable = [r for r in results["main"] if not ALL.get(r["config"], ("", ""))[0].endswith("†")]
-    best = min(deployable, key=lambda r: r["fde_mean"]) if deployable else None
-    summary = {
-        "name": name,
-        "configs": len(configs),
-        "routes": results["splits"][results["meta"]["split"]]["routes"],
-        "samples": results["splits"][results["meta"]["split"]]["samples"],
-        "best": f"{names[best['config']]}: {best['fde_mean']:.3f}" if best else "–",
-        "source": str(results_path),
+    return {
+        "meta": results["meta"],
+        "main": results["main"],
+        "paired": paired,
+        "slices": results["slices"],
+        "slice_configs": [c for c in (BASELINE, CONTROL, PRIMARY) if c in configs],
+        "slice_configs_all": configs,
+        "interactions": results.get("interactions", []),
+        "actor_counts": results.get("actor_count_slices", []),
+        "gates": results.get("gates", {}),
+        "headroom": results.get("headroom", {}),
+        "gate_names": GATE_NAMES,
+        "diagnostics": results["actor_diagnostics"],
+        "generator": results["generator"],
+        "splits": results["splits"],
+        "provenance": provenance,
+        "configs": {k: v for k, v in results["meta"].get("run_configs", {}).items() if v},
     }
-    (tmp / SUMMARY).write_text(json.dumps(summary, indent=1))
-    final = out / name
-    if final.exists():
-        shutil.rmtree(final)
-    tmp.rename(final)
-    write_index(out)
-    return final / "index.html"
+
+
+def _summary(results: dict, names: dict, name: str, source: Path) -> dict:
+    """The experiment's line in the index: size and best deployable configuration."""
+    deployable = [
+        r
+        for r in results["main"]
+        if r["config"] in ALL and get_interface(ALL[r["config"]].interface).deployable
+    ]
+    best = min(deployable, key=lambda r: r["fde_mean"]) if deployable else None
+    split = results["splits"][results["meta"]["split"]]
+    return {
+        "name": name,
+        "configs": len(results["main"]),
+        "routes": split["routes"],
+        "samples": split["samples"],
+        "best": f"{names[best['config']]}: {best['fde_mean']:.3f}" if best else "–",
+        "source": str(source),
+    }
 
 
 def _data_summary(data: dict) -> str:

@@ -38,11 +38,26 @@ class FixtureActor:
 
 
 @dataclass
+class FixtureLight:
+    """A traffic light at map (x, y) facing ``heading``; its trigger volume's centre sits
+    at ``trigger`` in the light's local frame (forward, right in CARLA's left-handed
+    convention); ``state`` is carla.TrafficLightState (0 red, 1 yellow, 2 green)."""
+
+    x: float
+    y: float
+    heading: float
+    state: int = 0
+    trigger: tuple[float, float] = (0.0, 0.0)
+
+
+@dataclass
 class FixtureRoute:
     poses: list[Pose]
     actors: list[dict[str, FixtureActor]] = field(default_factory=list)
     command: int = 4
     theta_nan: set[int] = field(default_factory=set)
+    lights: list[dict[str, FixtureLight]] = field(default_factory=list)
+    measurements: list[dict] = field(default_factory=list)  # extra fields per frame
 
 
 def world(x: float, y: float) -> tuple[float, float]:
@@ -105,6 +120,7 @@ def write_route(
             "x_command": tx,
             "y_command": ty,
             "future_waypoints": [[*gps(a.x, a.y), 4] for a in ahead],
+            **(route.measurements[i] if i < len(route.measurements) else {}),
         }
         (path / "measurements" / f"{i:04d}.json").write_text(json.dumps(m))
         yaw_w = -p.heading
@@ -126,6 +142,17 @@ def write_route(
                 "box": list(a.half),
                 "vel": [a.vx, -a.vy, 0.0],
                 "tpe": a.tpe,
+            }
+        for key, light in (route.lights[i] if i < len(route.lights) else {}).items():
+            lx, ly = world(light.x, light.y)
+            lyaw = -light.heading
+            actors[key] = {
+                "loc": [lx, ly, 0.0],
+                "ori": [math.cos(lyaw), math.sin(lyaw), 0.0],
+                "sta": light.state,
+                "tpe": 2,
+                "taigger_loc": [light.trigger[0], light.trigger[1], 0.0],
+                "trigger_box": [1.5, 3.5],
             }
         (path / "actors_data" / f"{i:04d}.json").write_text(json.dumps(actors))
         views = [view_image(i, k, w, h) for k in range(4)]

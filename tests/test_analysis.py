@@ -9,7 +9,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from lit_modules.evaluate import record_schema, records_name
+from lit_modules.records import record_schema, records_name
 from reports.analysis import RecordsError, analyze, bootstrap_ci, write_results
 
 SAMPLES = ["r1/0010", "r1/0015", "r2/0010"]
@@ -218,3 +218,30 @@ def test_bad_records_are_named(records, tmp_path):
     write(only, "ru_sidecar", 0, [1, 1, 1])
     with pytest.raises(RecordsError, match="baseline"):
         analyze(only)
+
+
+def test_headroom_gates_and_actor_count_bins():
+    from reports.analysis import actor_count_bins, gates, headroom
+
+    main = [
+        {"config": "ego_status", "fde_mean": 4.0},
+        {"config": "plain_wp", "fde_mean": 3.0},
+        {"config": "sim_state", "fde_mean": 1.5},
+        {"config": "oracle_selected", "fde_mean": 2.7},
+    ]
+    head = headroom(main)
+    assert head == pytest.approx(
+        {"vision_headroom": 0.25, "privileged_headroom": 0.5, "oracle_headroom": 0.1}
+    )
+    g = gates(head, {"ru_sidecar": {"slot_diversity": 0.3, "recall@5_own": 0.9}})
+    assert g["vision_headroom"]["holds"] and g["privileged_headroom"]["holds"]
+    assert g["slot_diversity"] == {"threshold": 0.5, "value": 0.3, "holds": False}
+    assert g["recall@5_own"]["holds"]
+    assert gates({}, {})["vision_headroom"]["holds"] is None  # not measured is not a pass
+    n = np.array([0] * 50 + [1] * 20 + [2] * 10 + [3] * 10 + [7] * 10)
+    bins = actor_count_bins(n)
+    assert bins == [(0, 0), (1, 2), (3, 7)]  # 50 %, 30 %, 20 % of the samples
+    covered = sum(((n >= lo) & (n <= hi)).sum() for lo, hi in bins)
+    assert covered == len(n)
+    assert actor_count_bins(np.arange(100)) == [(0, 24), (25, 49), (50, 74), (75, 99)]
+    assert actor_count_bins(np.array([3] * 95 + [9] * 5)) == [(3, 3), (9, 9)]

@@ -20,13 +20,22 @@ def test_committed_config_matches_the_table(config_id, preset):
 
 
 def test_ladder_rows_follow_design_table():
-    rows = {cid: (row[1], row[2], row[3]) for cid, row in LADDER.items()}
+    rows = {cid: (row.interface, row.lambdas, row.teacher) for cid, row in LADDER.items()}
     assert len(rows) == 11
     assert rows["plain_wp"] == ("plain", {}, "none")
     assert rows["ru_sidecar"][1] == {"obj": 1.0, "attr": 0.5, "sel": 1.0, "dyn": 1.0, "fwd": 0.5}
     assert rows["ru_no_dyn"][1]["dyn"] == 0.0 and rows["ru_no_sel"][1]["sel"] == 0.0
     assert rows["shuffled_teacher"][2] == "shuffled" and rows["ru_sidecar_teacher"][2] == "valid"
     assert rows["wp_student_teacher"][1] == {"fwd": 0.5, "wpd": 0.05, "final": 0.05}
+    # Each RU-sidecar row is paired with the waypoint student of its own teacher regime.
+    controls = {cid: row.control for cid, row in LADDER.items() if row.control}
+    assert controls == {
+        "ru_sidecar": "wp_student",
+        "ru_no_dyn": "wp_student",
+        "ru_no_sel": "wp_student",
+        "ru_sidecar_teacher": "wp_student_teacher",
+    }
+    assert all(LADDER[c].teacher == LADDER[LADDER[c].control].teacher for c in controls)
     paper = render("ru_sidecar", "paper")
     assert paper["model"]["planner"] == {
         "hidden": 512,

@@ -110,7 +110,8 @@ def test_intrinsics_and_projection():
     front, left, right, rear = CAMERA_RIG
     # Straight ahead at camera height: image centre of the front view, depth 10 m.
     uv, depth = project_to_image(np.array([[11.3, 0.0, 2.3]]), front, 800, 600)
-    np.testing.assert_allclose(uv[0], [400, 300]) and np.testing.assert_allclose(depth, [10.0])
+    np.testing.assert_allclose(uv[0], [400, 300])
+    np.testing.assert_allclose(depth, [10.0])
     # One metre to the left at 10 m depth moves f/10 pixels left.
     uv, _ = project_to_image(np.array([[11.3, 1.0, 2.3]]), front, 800, 600)
     assert uv[0, 0] == pytest.approx(400 - f / 10)
@@ -123,3 +124,4 @@ def test_intrinsics_and_projection():
     assert depth[0] < 0
     uv, depth = project_to_image(np.array([[-11.3, 0.0, 2.3]]), rear, 800, 600)
     np.testing.assert_allclose(uv[0], [400, 300], atol=1e-9)
+    np.testing.assert_allclose(depth, [10.0])  # the rear camera sits at x = -1.3

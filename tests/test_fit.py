@@ -69,6 +69,10 @@ def test_fit_checkpoints_provenance_and_resume(dataset, tmp_path, capsys):
     assert prov["data"]["generator_hash"]
     metrics = (run / "metrics.csv").read_text()
     assert "val/fde" in metrics and "val_subset/fde" in metrics and "train/dyn" in metrics
+    # The actor interface's health is logged at every validation.
+    for name in ("recall@5_own", "slot_diversity", "objectness_auroc", "dyn_cv_fde"):
+        assert f"val_actor/{name}" in metrics
+    assert prov["data"]["frame_cache"]["key"] == "64x48_v0123"
     # Resume from last.ckpt and carry on to step 9.
     assert _fit("ru_sidecar", dataset, run, 9) == 0
     assert "resuming from" in capsys.readouterr().out
@@ -182,3 +186,45 @@ def test_teacher_export_feeds_teacher_aligned_training(dataset, tmp_path, capsys
         == 2
     )
     shutil.rmtree(plain)
+
+
+def test_a_fit_killed_mid_epoch_resumes_exactly(dataset, tmp_path):
+    """SIGKILL at a random step inside an epoch, resume from last.ckpt: the final weights
+    equal those of a fit that never stopped (same batches, order and random streams)."""
+    import json
+    import random
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+
+    def fit_cmd(run, *extra):
+        cmd = [
+            sys.executable,
+            "-m",
+            "lit_modules.fit",
+            "--config",
+            str(config_path("ru_sidecar", "cpu")),
+        ]
+        cmd += ["--data.root", str(dataset), "--trainer.default_root_dir", str(run), *SMALL]
+        cmd += ["--trainer.max_steps", "15", "--trainer.val_check_interval", "5"]
+        cmd += ["--run.checkpoint_every_n_steps", "3", "--run.subset_val_every_n_steps", "4"]
+        cmd += ["--data.sample_interval", "2", *extra]
+        return subprocess.run(cmd, cwd=root, capture_output=True, text=True, timeout=600)
+
+    whole = fit_cmd(tmp_path / "whole")
+    assert whole.returncode == 0, whole.stderr[-2000:]
+    kill_at = random.Random().randint(4, 11)
+    killer = {"class_path": "tests.kill_probe.KillAtStep", "init_args": {"step": kill_at}}
+    killed = fit_cmd(tmp_path / "killed", "--trainer.callbacks+", json.dumps(killer))
+    assert killed.returncode != 0  # SIGKILL
+    resumed = fit_cmd(tmp_path / "killed")
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert "resuming from" in resumed.stdout
+    assert "not resumable" not in resumed.stderr  # the loader's position was restored
+    a = torch.load(tmp_path / "whole" / "checkpoints" / "last.ckpt", weights_only=True)
+    b = torch.load(tmp_path / "killed" / "checkpoints" / "last.ckpt", weights_only=True)
+    assert a["global_step"] == b["global_step"] == 15
+    for k, v in a["state_dict"].items():
+        assert torch.equal(v, b["state_dict"][k]), (k, kill_at)

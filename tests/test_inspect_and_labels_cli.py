@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 
-from datamodules.inspect import inspect_sample
+from datamodules.inspection import inspect_sample
 from datamodules.lmdrive.conventions import VIEWS
 from datamodules.lmdrive.reader import Route, list_routes
 from datamodules.sidecar.generator import RouteLabelArrays, label_dir

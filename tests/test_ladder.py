@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 import pyarrow.parquet as pq
+import pytest
 
 from lit_modules import evaluate
 from lit_modules.ladder import DONE
@@ -72,7 +73,10 @@ def test_records_schema_and_test_once(ladder, tmp_path, capsys):
         "target",
     } <= cols
     assert {f"l2_h{h}" for h in range(1, 7)} <= cols
+    assert {"n_actors_20m", "tag_free", "tag_red_light", "own_hits@5", "slot_spread"} <= cols
     assert t.column("sel_relevant").null_count == 0
+    assert t.column("own_hits@5").null_count == 0 and t.column("slot_matched").null_count == 0
+    assert all(len(m) == 16 for m in t.column("slot_matched").to_pylist())
     plain = pq.read_table(out / "records" / "plain_wp_seed0_test.parquet")
     assert plain.column("sel_relevant").null_count == plain.num_rows
     meta = {k.decode(): v.decode() for k, v in t.schema.metadata.items()}
@@ -81,7 +85,16 @@ def test_records_schema_and_test_once(ladder, tmp_path, capsys):
         and "git_revision" in meta["train_provenance"]
     )
     diag = json.loads(path.with_name("ru_sidecar_seed0_test.diagnostics.json").read_text())
-    assert set(diag) >= {"recall@3", "recall@5", "precision@3", "precision@5", "dyn_ade", "dyn_fde"}
+    assert set(diag) >= {
+        "recall@5_own",
+        "precision@5_own",
+        "recall@5_matched",
+        "slot_diversity",
+        "objectness_auroc",
+        "centre_err_median_20m",
+        "dyn_fde",
+        "dyn_cv_fde",
+    }
     # The test split is evaluated once: a second evaluation is refused unless forced.
     ckpt = out / "runs" / "ru_sidecar" / "seed0" / "checkpoints" / "best.ckpt"
     assert (
@@ -95,3 +108,65 @@ def test_records_schema_and_test_once(ladder, tmp_path, capsys):
         evaluate.main(["--config", str(cfg), "--out", str(tmp_path), "--data-root", str(root)]) == 2
     )
     assert "has parameters" in capsys.readouterr().err
+
+
+def test_teacher_export_equals_the_teachers_own_predictions(ladder):
+    import numpy as np
+    import torch
+
+    from datamodules.samples import collate
+    from lit_modules.checkpoint import load_module, run_datamodule
+
+    _, out, rc = ladder
+    assert rc == 0
+    table = pq.read_table(out / "teacher.parquet").to_pydict()
+    exported = {
+        s: np.asarray(w).reshape(-1, 2)
+        for s, w in zip(table["sample_id"], table["waypoints"], strict=True)
+    }
+    assert set(table["split"]) == {"train", "val", "test"}
+    module, entry = load_module(out / "runs" / "sim_state" / "seed0" / "checkpoints" / "best.ckpt")
+    dm = run_datamodule(entry["run_config"])
+    dm.eval_sample_interval = dm.sample_interval
+    dm.setup("fit")
+    ds = dm.datasets["train"]
+    picks = [0, len(ds) // 2, len(ds) - 1]
+    with torch.no_grad():
+        pred = module(collate([ds[i] for i in picks]))["waypoints"].numpy()
+    for j, i in enumerate(picks):
+        np.testing.assert_allclose(exported[ds.sample_id(i)], pred[j], atol=1e-5)
+    assert len(exported) == sum(len(d) for d in dm.datasets.values())
+
+
+def test_record_errors_recompute_by_hand_and_match_the_metrics(ladder):
+    import numpy as np
+    import torch
+
+    from lit_modules.checkpoint import load_module, run_datamodule
+    from lit_modules.metrics import ADE, FDE, HorizonL2
+
+    _, out, rc = ladder
+    assert rc == 0
+    t = pq.read_table(out / "records" / "ru_sidecar_seed0_test.parquet").to_pydict()
+    pred = np.asarray(t["pred"], dtype=np.float64).reshape(-1, 6, 2)
+    target = np.asarray(t["target"], dtype=np.float64).reshape(-1, 6, 2)
+    l2 = np.sqrt(((pred - target) ** 2).sum(-1))  # every evaluation sample has all 6 steps
+    np.testing.assert_allclose(t["fde"], l2[:, -1], rtol=1e-5)
+    np.testing.assert_allclose(t["ade"], l2.mean(1), rtol=1e-5)
+    for h in range(6):
+        np.testing.assert_allclose(t[f"l2_h{h + 1}"], l2[:, h], rtol=1e-5)
+    # The torchmetrics metrics over the same checkpoint and samples agree with the records.
+    module, entry = load_module(out / "runs" / "ru_sidecar" / "seed0" / "checkpoints" / "best.ckpt")
+    dm = run_datamodule(entry["run_config"])
+    dm.setup("test")
+    ade, fde, horizon = ADE(), FDE(), HorizonL2(6)
+    with torch.no_grad():
+        for batch in dm.split_dataloader("test"):
+            p = module(batch)["waypoints"]
+            args = (p, batch["targets"]["waypoints"], batch["targets"]["waypoint_mask"])
+            ade.update(*args)
+            fde.update(*args)
+            horizon.update(*args)
+    assert float(fde.compute()) == pytest.approx(float(np.mean(t["fde"])), rel=1e-5)
+    assert float(ade.compute()) == pytest.approx(float(np.mean(t["ade"])), rel=1e-5)
+    np.testing.assert_allclose(horizon.compute().numpy(), l2.mean(0), rtol=1e-5)

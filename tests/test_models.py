@@ -62,6 +62,8 @@ def batch(b: int = 3, a: int = 64, seed: int = 0, teacher: bool = False) -> dict
             "selected": selected,
             "actor_future": torch.randn(b, a, 6, 6, generator=g),
             "actor_future_mask": torch.rand(b, a, 6, generator=g) > 0.3,
+            "lights": torch.randn(b, 8, 8, generator=g),
+            "light_mask": torch.rand(b, 8, generator=g) > 0.5,
         },
     }
     out["targets"]["waypoint_mask"][1, 4:] = False
@@ -104,7 +106,7 @@ def test_student_configurations_have_identical_parameter_counts():
     counts = {
         cid: sum(p.numel() for p in build_model(cfg_for(cid)).parameters())
         for cid, row in ALL.items()
-        if row[1] == "student"
+        if row.interface == "student"
     }
     assert len(counts) == 7 and len(set(counts.values())) == 1, counts
 
@@ -154,15 +156,47 @@ def test_matcher_ties_go_to_lower_indices():
 
 
 def test_topk_uses_the_models_own_scores_in_training_and_inference():
+    """The planner sees exactly the slots of the selector's own top K: the sidecar's
+    selection never reaches it, in training or in inference."""
+    torch.manual_seed(0)
     model = build_model(cfg_for("ru_sidecar"))
     b = batch()
+    captured = {}
+    hook = model.eta.register_forward_hook(lambda m, args, out: captured.update(z_dyn=out))
+    from lit_modules.module import LadderModule
+
+    module = LadderModule.from_config(cfg_for("ru_sidecar"))
+    module.model = model
+    seen = []
+    planner = model.planner.register_forward_hook(lambda m, a, out: seen.append(out[0].detach()))
     for mode in (True, False):
         model.train(mode)
-        torch.manual_seed(0)
-        out = run(model, b)
-        assert torch.equal(out["selected"], out["scores"].topk(5, dim=1).indices)
-        # The sidecar's selection is not what the planner used.
-        assert not torch.equal(out["selected"], b["sidecar"]["selected"].clamp(min=0))
+        other = {**b, "sidecar": {**b["sidecar"], "selected": b["sidecar"]["selected"].flip(1)}}
+        losses = []
+        for bb in (b, other):
+            torch.manual_seed(1)
+            losses.append(module.training_step(bb, 0).detach())
+        # Training on another sidecar selection: same planner output, same loss.
+        assert torch.equal(seen[-2], seen[-1]) and torch.equal(losses[0], losses[1])
+        # The η tokens are the embedded (slot, future) pairs of the top-K slots by score.
+        model.eval()
+        with torch.no_grad():
+            enc = model.encoder(b["inputs"]["images"])
+            q = model.rho(b["inputs"]["ego"], b["inputs"]["command"], b["inputs"]["target_point"])
+            o = model.slot_decoder(
+                model.slot_queries[None].expand(q.shape[0], -1, -1) + q[:, None], enc
+            )
+            top = model.selector(torch.cat([o, q[:, None].expand(-1, o.shape[1], -1)], -1)).squeeze(
+                -1
+            )
+            top = top.topk(5, dim=1).indices
+            o_k = o.gather(1, top[..., None].expand(-1, -1, o.shape[-1]))
+            fut = model.dynamics(torch.cat([o_k, q[:, None].expand(-1, 5, -1)], -1))
+            expected = model.eta(torch.cat([o_k, fut], -1))
+            model(**b["inputs"])
+        assert torch.allclose(captured["z_dyn"], expected, atol=1e-6)
+    hook.remove()
+    planner.remove()
 
 
 def test_gradients_reach_the_encoder_through_the_selected_slots():
@@ -257,11 +291,78 @@ def test_oracle_uses_the_sidecar_selection():
     assert not torch.allclose(out1["waypoints"], run(model, b2)["waypoints"])
 
 
-def test_horizon_weights_and_teacher_terms():
-    cfg = cfg_for("ru_sidecar_teacher")
-    model = build_model(cfg)
-    b = batch(teacher=True)
-    terms = compute_losses(run(model, b), b, cfg.losses)
-    assert {"wpd", "final"} <= set(terms) and "lat" not in terms
-    expected = sum(getattr(cfg.losses, k) * v for k, v in terms.items() if k != "total")
-    assert torch.isclose(terms["total"], expected)
+def test_losses_by_hand_with_a_partial_mask():
+    """L_wp and L_fwd on a hand case: two samples, three horizons, one step masked."""
+    from lit_modules.config import LossWeights
+    from lit_modules.losses import horizon_weights
+
+    pred = torch.tensor(
+        [[[0.0, 0.0], [1.0, 0.0], [2.0, 2.0]], [[0.0, 0.0], [0.0, 0.0], [5.0, 0.0]]]
+    )
+    target = torch.tensor(
+        [[[0.5, 0.0], [1.0, 0.0], [2.0, 0.0]], [[0.0, 0.0], [9.0, 9.0], [3.0, 0.0]]]
+    )
+    mask = torch.tensor([[True, True, True], [True, False, True]])
+    # SmoothL1 (beta 1) per coordinate, averaged over x and y: |d| < 1 -> d²/2, else |d| - 1/2.
+    per = torch.tensor([[0.125 / 2, 0.0, 1.5 / 2], [0.0, 0.0, 1.5 / 2]])
+    wp = (per * mask).sum() / mask.sum()  # 5 valid steps
+    w = horizon_weights(3)
+    assert w.tolist() == pytest.approx([0.5, 1.0, 1.5])  # t / mean(t)
+    fwd = (per * mask * w).sum() / mask.sum()
+    assert float(wp) == pytest.approx((0.0625 + 0.75 + 0.75) / 5)
+    assert float(fwd) == pytest.approx((0.0625 * 0.5 + 0.75 * 1.5 + 0.75 * 1.5) / 5)
+    out = {"waypoints": pred}
+    b = {"targets": {"waypoints": target, "waypoint_mask": mask}}
+    terms = compute_losses(out, b, LossWeights(wp=1.0, fwd=0.5))
+    assert float(terms["wp"]) == pytest.approx(float(wp))
+    assert float(terms["fwd"]) == pytest.approx(float(fwd))
+    assert float(terms["total"]) == pytest.approx(float(wp) + 0.5 * float(fwd))
+
+
+def test_teacher_terms_by_hand():
+    from lit_modules.config import LossWeights
+
+    pred = torch.zeros(1, 2, 2)
+    teacher = torch.tensor([[[0.5, 0.0], [3.0, 0.0]]])
+    b = {
+        "targets": {"waypoints": pred.clone(), "waypoint_mask": torch.ones(1, 2, dtype=torch.bool)},
+        "teacher": {"teacher_waypoints": teacher},
+    }
+    terms = compute_losses({"waypoints": pred}, b, LossWeights(wp=1.0, wpd=0.05, final=0.05))
+    # SmoothL1 against the teacher: step 1 (0.125 + 0) / 2, step 2 (2.5 + 0) / 2.
+    assert float(terms["wp"]) == pytest.approx(0.0)
+    assert float(terms["wpd"]) == pytest.approx((0.0625 + 1.25) / 2)
+    assert float(terms["final"]) == pytest.approx(1.25)
+    assert float(terms["total"]) == pytest.approx(0.05 * (0.0625 + 1.25) / 2 + 0.05 * 1.25)
+
+
+def test_scaled_sidecar_terms_are_in_head_units():
+    from lit_modules.losses import attribute_loss, dynamics_loss
+
+    slots = {
+        "centre": torch.tensor([[[10.0, 0.0]]]),
+        "size": torch.tensor([[[4.0, 2.0, 1.5]]]),
+        "heading": torch.tensor([[[0.0, 1.0]]]),
+        "velocity": torch.tensor([[[5.0, 0.0]]]),
+        "depth": torch.tensor([[0.0]]),
+    }
+    actors = torch.zeros(1, 1, 10)
+    actors[0, 0, :2] = torch.tensor([0.0, 0.0])  # centre off by (10, 0): L1 = 5 m per coordinate
+    actors[0, 0, 2:4] = torch.tensor([0.0, 1.0])
+    actors[0, 0, 4:7] = torch.tensor([4.0, 2.0, 1.5])
+    sidecar = {"actors": actors, "image_view": torch.tensor([[-1]])}
+    matched = torch.tensor([[0]])
+    metres = attribute_loss(slots, sidecar, matched)
+    scaled = attribute_loss(slots, sidecar, matched, scaled=True)
+    # centre L1 5 m (20 m units: 0.25), velocity L1 2.5 m/s (5 m/s units: 0.5).
+    assert float(metres) == pytest.approx(5.0 + 2.5)
+    assert float(scaled) == pytest.approx(0.25 + 0.5)
+    futures = torch.zeros(1, 1, 6, 6)
+    truth = {
+        "actor_future": torch.full((1, 1, 6, 6), 2.0),
+        "actor_future_mask": torch.ones(1, 1, 6, dtype=torch.bool),
+    }
+    # x, y off by 2 m (0.1 units), sin, cos by 2, vx, vy by 2 m/s (0.4 units): mean of the six.
+    assert float(dynamics_loss(futures, torch.tensor([[0]]), truth, matched)) == pytest.approx(2.0)
+    scaled_dyn = dynamics_loss(futures, torch.tensor([[0]]), truth, matched, scaled=True)
+    assert float(scaled_dyn) == pytest.approx((0.1 * 2 + 2.0 * 2 + 0.4 * 2) / 6)

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 import torch
 
+from datamodules.constants import CLASS_ID
 from datamodules.dataset import SampleRef, SidecarDataset
-from datamodules.lmdrive.reader import CLASS_ID, Route, ego_track, list_routes
+from datamodules.lmdrive.reader import Route, ego_track, list_routes
 from datamodules.sidecar.generator import (
     RouteLabelArrays,
     RouteLabeler,
@@ -77,8 +78,12 @@ def test_void_command_and_nan_target(tmp_path):
     route = Route(list_routes(tmp_path)[0])
     labeler = RouteLabeler(route)
     assert labeler.frame(3).command == 4
-    tp = labeler.frame(5).target_point
-    assert np.isfinite(tp).all()
+    # Heading east at 5 m/s: frame 5 at map (2.5, 0), its target (frame 20) at (10, 0), in
+    # GNSS (gps_x, gps_y) = (0, 10). With y_command NaN, LMDrive's loader fills it with the
+    # mean of the vector's finite components (0): the target becomes the map origin,
+    # 2.5 m behind the ego.
+    np.testing.assert_allclose(labeler.frame(5).target_point, [-2.5, 0.0], atol=1e-6)
+    np.testing.assert_allclose(labeler.frame(6).target_point, [7.5, 0.0], atol=1e-6)
 
 
 def test_actor_classes_ego_row_and_frames(tmp_path):
@@ -189,3 +194,39 @@ def test_dataset_index_and_scan(tmp_path):
     ]
     (tmp_path / "dataset_index.txt").write_text("routes_town05_tiny_w12_01_01_00_00_02/ 35\n")
     assert [r.name for r in list_routes(tmp_path)] == ["routes_town05_tiny_w12_01_01_00_00_02"]
+
+
+def test_sim_actors_heights_class_overrides_meta_and_the_ego_row(tmp_path):
+    """``sim_actors.json`` gives heights and overrides the inferred class; ``meta.json``
+    names town and weather over the folder name; only the row within 1 m of the ego is
+    the ego's own; traffic-light rows are scene state, never road users."""
+    from datamodules.lmdrive.reader import DEFAULT_HEIGHT_M, parse_town_weather
+    from tests.lmdrive_fixture import FixtureLight
+
+    poses = straight(40, 5.0, math.pi / 2)  # heading north
+    actors = [
+        {
+            "7": FixtureActor(p.x + 0.6, p.y + 0.5, math.pi / 2),  # 0.78 m away: the ego's row
+            "8": FixtureActor(p.x + 0.9, p.y + 0.7, math.pi / 2, half=(0.9, 0.3)),  # 1.14 m
+            "9": FixtureActor(p.x - 3.0, p.y + 6.0, 0.0, half=(2.3, 0.9)),
+        }
+        for p in poses
+    ]
+    lights = [{"30": FixtureLight(p.x + 2.0, p.y + 20.0, -math.pi / 2)} for p in poses]
+    path = write_route(
+        tmp_path, "routes_town02_short_w3_01", FixtureRoute(poses, actors, lights=lights)
+    )
+    # The narrow "8" would be a cyclist; the simulator says it is a pedestrian of 1.6 m.
+    (path / "sim_actors.json").write_text(
+        json.dumps({"8": {"class": "pedestrian", "height": 1.6}, "9": {"class": "vehicle"}})
+    )
+    (path / "meta.json").write_text(json.dumps({"town": "town05", "weather_id": 14}))
+    info = list_routes(tmp_path)[0]
+    assert (info.town, info.weather) == ("town05", 14)
+    assert parse_town_weather(path.name) == ("town02", 3)  # without meta.json
+    lab = RouteLabeler(Route(info)).frame(5)
+    by_id = {a: i for i, a in enumerate(lab.actors.ids)}
+    assert set(by_id) == {"8", "9"}  # "1" and "7" within 1 m are ego rows; "30" a light
+    assert lab.actors.cls[by_id["8"]] == CLASS_ID["pedestrian"]
+    assert lab.actors.size[by_id["8"], 2] == pytest.approx(1.6)
+    assert lab.actors.size[by_id["9"], 2] == pytest.approx(DEFAULT_HEIGHT_M["vehicle"])

@@ -161,3 +161,39 @@ def test_point_to_polyline():
         point_to_polyline(np.array([[5.0, 3.0], [12.0, 5.0], [-3.0, -4.0]]), line), [3.0, 2.0, 5.0]
     )
     assert np.isinf(point_to_polyline(np.array([[1.0, 1.0]]), np.zeros((0, 2)))).all()
+
+
+def test_the_papers_generator_constants_by_value():
+    """The paper's weights, scales and thresholds (Sec. III-E and implementation details),
+    written out: a change to any of them must be deliberate, and it restales the labels."""
+    from datamodules.constants import GENERATOR_CONSTANTS, generator_hash
+
+    paper = {
+        "w_d": 1.0,
+        "w_v": 1.5,
+        "w_ttc": 1.25,
+        "w_l": 0.75,
+        "w_vru": 1.5,
+        "w_o": 0.5,
+        "dist_scale_m": 20.0,
+        "ttc_threshold_s": 3.0,
+        "min_closing_speed_mps": 0.1,
+        "corridor_radius_m": 3.5,
+        "k": 5,
+        "t": 6,
+        "t_a": 6,
+    }
+    assert {k: GENERATOR_CONSTANTS[k] for k in paper} == paper
+    project = {
+        "relvel_scale_mps": 10.0,
+        "actor_radius_m": 50.0,
+        "waypoint_stride": 5,
+        "ego_path_frames": 30,
+        "max_actors": 64,
+        "max_lights": 8,
+        "stopped_mps": 0.5,
+        "min_view_depth_m": 0.1,
+    }
+    assert {k: GENERATOR_CONSTANTS[k] for k in project} == project
+    assert generator_hash() == "a19472837d2bfa97"
+    assert generator_hash({**GENERATOR_CONSTANTS, "w_o": 0.6}) != generator_hash()

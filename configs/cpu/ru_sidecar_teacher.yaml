@@ -31,15 +31,17 @@ model:
     sel: 1.0
     dyn: 1.0
     fwd: 0.5
-    lat: 0.0
     wpd: 0.05
     final: 0.05
     fwdT: 0.0
     sel_rank: 0.0
+    scaled: false
   n_slots: 16
   k: 5
   lr: 0.0002
   weight_decay: 0.0001
+  lr_schedule: constant
+  warmup_steps: 0
 data:
   root: data/quick
   image_size:

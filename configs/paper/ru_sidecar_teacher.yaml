@@ -9,8 +9,8 @@ trainer:
   max_steps: 50000
   max_epochs: 12
   precision: bf16-mixed
-  val_check_interval: 1.0
-  check_val_every_n_epoch: 1
+  val_check_interval: 2000
+  check_val_every_n_epoch: null
 model:
   config_id: ru_sidecar_teacher
   interface: student
@@ -31,15 +31,17 @@ model:
     sel: 1.0
     dyn: 1.0
     fwd: 0.5
-    lat: 0.0
     wpd: 0.05
     final: 0.05
     fwdT: 0.0
     sel_rank: 0.0
+    scaled: false
   n_slots: 16
   k: 5
   lr: 0.0002
   weight_decay: 0.0001
+  lr_schedule: constant
+  warmup_steps: 0
 data:
   root: data/lmdrive
   image_size:
@@ -75,6 +77,6 @@ data:
   cache_dir: null
 run:
   checkpoint_every_n_steps: 1000
-  subset_val_every_n_steps: 2000
+  subset_val_every_n_steps: 1000
   early_stop_patience: 4
   resume: true

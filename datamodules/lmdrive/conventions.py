@@ -16,7 +16,8 @@ from enum import IntEnum
 
 import numpy as np
 
-FRAME_RATE_HZ = 10.0
+from datamodules.constants import FRAME_RATE_HZ  # noqa: F401 - LMDrive's rate, named here too
+
 VIEWS: tuple[str, ...] = ("front", "left", "right", "rear")
 LMDRIVE_IMAGE_SIZE = (800, 600)
 MIN_ROUTE_FRAMES = 32

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from datamodules.constants import CLASS_ID
 from datamodules.errors import DataError
 from datamodules.lmdrive.conventions import (
     CYCLIST_MAX_HALF_WIDTH_M,
@@ -33,6 +34,7 @@ from datamodules.lmdrive.conventions import (
     MIN_ROUTE_FRAMES,
     VIEWS,
     ActorType,
+    LightState,
     clean_compass,
     gps_to_ego,
     normalize_command,
@@ -40,8 +42,6 @@ from datamodules.lmdrive.conventions import (
     world_vector_to_ego,
 )
 
-CLASSES = ("vehicle", "pedestrian", "cyclist")
-CLASS_ID = {name: i for i, name in enumerate(CLASSES)}
 DEFAULT_HEIGHT_M = {"vehicle": 1.5, "pedestrian": 1.75, "cyclist": 1.7}
 INDEX_FILE = "dataset_index.txt"
 _TOWN_WEATHER = re.compile(r"town(\d\d).*_w(\d+)_", re.IGNORECASE)
@@ -223,6 +223,66 @@ class ActorFrame:
         return {a: i for i, a in enumerate(self.ids)}
 
 
+MALFORMED = (KeyError, TypeError, ValueError, IndexError)
+
+
+def _malformed(what: str, exc: Exception, path: Path) -> DataError:
+    return DataError(
+        f"malformed {what} entry ({exc!r})", "restore the file or remove the route", path
+    )
+
+
+@dataclass
+class LightFrame:
+    """Traffic lights of one frame: their stop lines (CARLA world) and states."""
+
+    ids: list[str]
+    stop_xy: np.ndarray  # [m, 2] where the light's trigger volume meets the lane
+    yaw: np.ndarray  # [m] CARLA world yaw of the light
+    state: np.ndarray  # [m] LightState
+
+
+def parse_lights(raw: dict, path: Path) -> LightFrame:
+    """The ``tpe`` 2 rows of one ``actors_data`` file. The trigger volume's centre is kept
+    in the light's local frame (LMDrive spells it ``taigger_loc``); without it the light's
+    own position stands in."""
+    ids, xy, yaw, state = [], [], [], []
+    try:
+        for key in sorted(raw, key=_id_order):
+            a = raw[key]
+            if int(a["tpe"]) != ActorType.TRAFFIC_LIGHT:
+                continue
+            loc, ori = a["loc"], a["ori"]
+            c, s_ = float(ori[0]), float(ori[1])
+            trig = a.get("taigger_loc", a.get("trigger_loc", [0.0, 0.0, 0.0]))
+            tx, ty = float(trig[0]), float(trig[1])
+            ids.append(str(key))
+            xy.append((float(loc[0]) + c * tx - s_ * ty, float(loc[1]) + s_ * tx + c * ty))
+            yaw.append(math.atan2(s_, c))
+            state.append(int(a.get("sta", LightState.UNKNOWN)))
+    except MALFORMED as exc:
+        raise _malformed("traffic-light", exc, path) from None
+    return LightFrame(
+        ids,
+        np.asarray(xy, dtype=np.float64).reshape(-1, 2),
+        np.asarray(yaw, dtype=np.float64),
+        np.asarray(state, dtype=np.int64),
+    )
+
+
+def merge_actor_frames(a: ActorFrame, b: ActorFrame) -> ActorFrame:
+    """The road users of both (``b``'s rows after ``a``'s)."""
+    return ActorFrame(
+        a.ids + b.ids,
+        np.concatenate([a.cls, b.cls]),
+        np.concatenate([a.xy, b.xy]),
+        np.concatenate([a.z_bottom, b.z_bottom]),
+        np.concatenate([a.yaw, b.yaw]),
+        np.concatenate([a.size, b.size]),
+        np.concatenate([a.vel, b.vel]),
+    )
+
+
 def parse_actors(raw: dict, ego_xy: np.ndarray, sim_actors: dict | None, path: Path) -> ActorFrame:
     """Vehicles, pedestrians and cyclists of one ``actors_data`` file."""
     ids, cls, xy, zb, yaw, size, vel = [], [], [], [], [], [], []
@@ -259,10 +319,8 @@ def parse_actors(raw: dict, ego_xy: np.ndarray, sim_actors: dict | None, path: P
             yaw.append(math.atan2(float(ori[1]), float(ori[0])))
             size.append((2.0 * half_l, 2.0 * half_w, height))
             vel.append((float(v[0]), float(v[1])))
-    except (KeyError, TypeError, ValueError, IndexError) as exc:
-        raise DataError(
-            f"malformed actor entry ({exc!r})", "restore the file or remove the route", path
-        ) from None
+    except MALFORMED as exc:
+        raise _malformed("actor", exc, path) from None
     return ActorFrame(
         ids,
         np.asarray(cls, dtype=np.int64),
@@ -367,6 +425,30 @@ class Route:
             )
             for i, r in enumerate(raw)
         ]
+
+    def far_actor_frames(self, track: EgoTrack) -> list[ActorFrame] | None:
+        """The simulator's extra rows of road users beyond LMDrive's 50 m (``actors_far/``,
+        everyone it tracks within 120 m), if the route has them."""
+        folder = self.path / "actors_far"
+        if not folder.is_dir():
+            return None
+        raw = [_read_json(folder / f"{i:04d}.json") for i in range(self.num_frames)]
+        return [
+            parse_actors(r, track.world[i], self.sim_actors, folder / f"{i:04d}.json")
+            for i, r in enumerate(raw)
+        ]
+
+    def light_frames(self, raw: list[dict]) -> list[LightFrame]:
+        return [
+            parse_lights(r, self.path / "actors_data" / f"{i:04d}.json") for i, r in enumerate(raw)
+        ]
+
+    def sim_states(self) -> list[dict] | None:
+        """The simulator's per-frame extras (``sim_state/*.json``), if the route has them."""
+        folder = self.path / "sim_state"
+        if not folder.is_dir():
+            return None
+        return [_read_json(folder / f"{i:04d}.json") for i in range(self.num_frames)]
 
     def ego_z(self, raw: list[dict], track: EgoTrack) -> np.ndarray:
         """The ego's ground height per frame from its own actors_data row (0 if absent)."""

@@ -25,7 +25,10 @@ from datamodules.constants import (
     EGO_PATH_FRAMES,
     FUTURE_FEATURES,
     GENERATOR_CONSTANTS,
+    LIGHT_FEATURES,
     MAX_ACTORS,
+    MAX_LIGHTS,
+    STOPPED_MPS,
     T_A,
     WAYPOINT_STRIDE,
     T,
@@ -33,7 +36,14 @@ from datamodules.constants import (
 )
 from datamodules.errors import DataError
 from datamodules.files import atomic_directory
-from datamodules.lmdrive.reader import EgoFrameActors, Route, actors_in_ego_frame, ego_track
+from datamodules.lmdrive.conventions import LightState, RoadOption, world_to_ego
+from datamodules.lmdrive.reader import (
+    EgoFrameActors,
+    Route,
+    actors_in_ego_frame,
+    ego_track,
+    merge_actor_frames,
+)
 from datamodules.sidecar.image_labels import mask_boxes, project_boxes
 from datamodules.sidecar.relevance import COMPONENTS, relevance
 
@@ -49,6 +59,9 @@ FRAME_ARRAYS = (
     "waypoint_mask",
     "frame_ok",
     "actor_offset",
+    "lights",
+    "light_mask",
+    "tags",
 )
 ACTOR_ARRAYS = (
     "actor_id",
@@ -135,17 +148,70 @@ class RouteLabeler:
         self.track = ego_track(self.measurements, route.path / "measurements")
         raw = route.actors_raw()
         self.frames = route.actor_frames(self.track, raw)
+        # Actor futures by existence: every road user the simulator tracks (actors_far/),
+        # not only those LMDrive logs within 50 m of the ego's own future position.
+        far = route.far_actor_frames(self.track)
+        self.future_frames = (
+            [merge_actor_frames(n, f) for n, f in zip(self.frames, far, strict=True)]
+            if far is not None
+            else self.frames
+        )
         self.ego_z = route.ego_z(raw, self.track)
+        self.lights = route.light_frames(raw)
+        self.sim_states = route.sim_states()
         self.size = image_size(route)
 
-    def frame(self, t: int) -> FrameLabels:
+    def light_table(self, t: int) -> tuple[np.ndarray, np.ndarray]:
+        """``[MAX_LIGHTS, LIGHT_FEATURES]`` lights of frame ``t`` in its ego frame, nearest
+        stop line first, and their mask; ``governs`` marks ``affected_light_id``."""
+        lf, tr = self.lights[t], self.track
+        table = np.zeros((MAX_LIGHTS, LIGHT_FEATURES))
+        mask = np.zeros(MAX_LIGHTS, dtype=bool)
+        if not lf.ids:
+            return table, mask
+        xy = world_to_ego(lf.stop_xy, tr.world[t], tr.yaw_world[t])
+        yaw = lf.yaw - tr.yaw_world[t]
+        order = np.argsort(np.hypot(xy[:, 0], xy[:, 1]), kind="stable")[:MAX_LIGHTS]
+        governs = str(self.measurements[t].get("affected_light_id", -1))
+        for r, i in enumerate(order):
+            st = lf.state[i]
+            table[r] = (
+                xy[i, 0],
+                xy[i, 1],
+                -math.sin(yaw[i]),  # CARLA yaw is clockwise; the ego frame's counter-clockwise
+                math.cos(yaw[i]),
+                st == LightState.RED,
+                st == LightState.YELLOW,
+                st == LightState.GREEN,
+                lf.ids[i] == governs,
+            )
+            mask[r] = True
+        return table, mask
+
+    def tags(self, t: int) -> np.ndarray:
+        """The frame's interaction tags (``TAGS``): the simulator's own flags where the route
+        has them (``sim_state``), else LMDrive's ``is_*_present`` lists."""
+        m = self.measurements[t]
+        sim = self.sim_states[t] if self.sim_states else None
+        if sim is not None:
+            lead, red, vru = sim["lead_vehicle"], sim["red_light_wait"], sim["vru_yield"]
+        else:
+            lead = bool(m.get("is_vehicle_present"))
+            red = bool(m.get("is_red_light_present"))
+            vru = bool(m.get("is_pedestrian_present") or m.get("is_bike_present"))
+        junction = bool(m.get("is_junction", False))
+        turn = int(self.track.command[t]) in (RoadOption.LEFT, RoadOption.RIGHT)
+        stopped = float(self.track.speed[t]) < STOPPED_MPS
+        free = not (lead or red or vru or junction or stopped)
+        return np.array([lead, red, vru, junction, turn, stopped, free], dtype=bool)
+
+    def actors(self, t: int) -> EgoFrameActors:
+        """Frame ``t``'s road users within the radius in its ego frame, nearest first."""
         tr = self.track
-        n = self.route.num_frames
-        world, yaw, z0 = tr.world[t], tr.yaw_world[t], self.ego_z[t]
-        act = actors_in_ego_frame(self.frames[t], world, yaw, z0)
+        act = actors_in_ego_frame(self.frames[t], tr.world[t], tr.yaw_world[t], self.ego_z[t])
         order = np.argsort(act.distance, kind="stable")
         order = order[act.distance[order] <= ACTOR_RADIUS_M][:MAX_ACTORS]
-        act = EgoFrameActors(
+        return EgoFrameActors(
             [act.ids[i] for i in order],
             act.cls[order],
             act.xy[order],
@@ -154,28 +220,48 @@ class RouteLabeler:
             act.size[order],
             act.vel[order],
         )
-        m = len(act.ids)
+
+    def futures(self, t: int, ids: list[str]) -> tuple[np.ndarray, np.ndarray]:
+        """F_t: ``[m, T_a, 6]`` futures of the actors ``ids`` in the ego frame at ``t``, and
+        their mask (an actor's step is known when the route logs it at that frame)."""
+        tr = self.track
+        m = len(ids)
         future = np.zeros((m, T_A, FUTURE_FEATURES))
         fmask = np.zeros((m, T_A), dtype=bool)
-        rows = {a: i for i, a in enumerate(act.ids)}
+        rows = {a: i for i, a in enumerate(ids)}
         for k, off in enumerate(FUTURE_OFFSETS):
             f = t + off
-            if f >= n or m == 0:
+            if f >= self.route.num_frames or m == 0:
                 continue
-            later = actors_in_ego_frame(self.frames[f], world, yaw, z0)
+            later = actors_in_ego_frame(
+                self.future_frames[f], tr.world[t], tr.yaw_world[t], self.ego_z[t]
+            )
             for j, a in enumerate(later.ids):
                 i = rows.get(a)
-                if i is None:
-                    continue
-                future[i, k] = (
-                    later.xy[j, 0],
-                    later.xy[j, 1],
-                    math.sin(later.yaw[j]),
-                    math.cos(later.yaw[j]),
-                    later.vel[j, 0],
-                    later.vel[j, 1],
-                )
-                fmask[i, k] = True
+                if i is not None:
+                    future[i, k] = (
+                        later.xy[j, 0],
+                        later.xy[j, 1],
+                        math.sin(later.yaw[j]),
+                        math.cos(later.yaw[j]),
+                        later.vel[j, 0],
+                        later.vel[j, 1],
+                    )
+                    fmask[i, k] = True
+        return future, fmask
+
+    def image_labels(self, t: int, act: EgoFrameActors):
+        """G_t: best view, box and depth of each actor (instance masks when the route has them)."""
+        if self.route.has_masks:
+            masks = _read_mask(self.route.mask_file(t))
+            return mask_boxes(act.ids, masks, act.xy, act.z_bottom, act.size)
+        return project_boxes(act.xy, act.yaw, act.size, act.z_bottom, *self.size)
+
+    def frame(self, t: int) -> FrameLabels:
+        tr = self.track
+        n = self.route.num_frames
+        act = self.actors(t)
+        future, fmask = self.futures(t, act.ids)
         ego_path = tr.to_ego(t, tr.gps[t : min(n, t + EGO_PATH_FRAMES + 1)])
         route_ahead = tr.to_ego(t, tr.route_gps[t]) if len(tr.route_gps[t]) else np.zeros((0, 2))
         rel = relevance(
@@ -188,28 +274,8 @@ class RouteLabeler:
             future[..., :2],
             fmask,
         )
-        if self.route.has_masks:
-            masks = _read_mask(self.route.mask_file(t))
-            view, box, depth = mask_boxes(act.ids, masks, act.xy, act.z_bottom, act.size)
-        else:
-            view, box, depth = project_boxes(act.xy, act.yaw, act.size, act.z_bottom, *self.size)
-        features = np.zeros((m, ACTOR_FEATURES))
-        if m:
-            features[:] = np.column_stack(
-                [
-                    act.xy[:, 0],
-                    act.xy[:, 1],
-                    np.sin(act.yaw),
-                    np.cos(act.yaw),
-                    act.size[:, 0],
-                    act.size[:, 1],
-                    act.size[:, 2],
-                    act.vel[:, 0],
-                    act.vel[:, 1],
-                    act.distance,
-                ]
-            )
-        rank = np.full(m, -1, dtype=np.int64)
+        view, box, depth = self.image_labels(t, act)
+        rank = np.full(len(act.ids), -1, dtype=np.int64)
         for r, i in enumerate(rel.selected):
             if i >= 0:
                 rank[i] = r
@@ -221,7 +287,7 @@ class RouteLabeler:
             waypoints=wp,
             waypoint_mask=wmask,
             actors=act,
-            features=features,
+            features=actor_features(act),
             image_view=view,
             image_box=box,
             image_depth=depth,
@@ -248,6 +314,28 @@ class RouteLabeler:
         return ok, bad
 
 
+def actor_features(act: EgoFrameActors) -> np.ndarray:
+    """B_t: ``[m, ACTOR_FEATURES]`` x, y, sin yaw, cos yaw, length, width, height, vx, vy,
+    distance of each actor."""
+    features = np.zeros((len(act.ids), ACTOR_FEATURES))
+    if len(act.ids):
+        features[:] = np.column_stack(
+            [
+                act.xy[:, 0],
+                act.xy[:, 1],
+                np.sin(act.yaw),
+                np.cos(act.yaw),
+                act.size[:, 0],
+                act.size[:, 1],
+                act.size[:, 2],
+                act.vel[:, 0],
+                act.vel[:, 1],
+                act.distance,
+            ]
+        )
+    return features
+
+
 def _read_mask(path: Path) -> np.ndarray:
     try:
         with Image.open(path) as im:
@@ -266,6 +354,7 @@ def build_route_labels(route: Route, labels_root: Path | None = None) -> dict:
     n = route.num_frames
     ok, bad = labeler.frame_ok()
     frames = [labeler.frame(t) for t in range(n)]
+    lights = [labeler.light_table(t) for t in range(n)]
     counts = np.array([len(f.actors.ids) for f in frames], dtype=np.int64)
     offset = np.concatenate([[0], np.cumsum(counts)])
     arrays = {
@@ -276,6 +365,9 @@ def build_route_labels(route: Route, labels_root: Path | None = None) -> dict:
         "waypoint_mask": np.stack([f.waypoint_mask for f in frames]),
         "frame_ok": ok,
         "actor_offset": offset,
+        "lights": np.stack([lt[0] for lt in lights]).astype(np.float32),
+        "light_mask": np.stack([lt[1] for lt in lights]),
+        "tags": np.stack([labeler.tags(t) for t in range(n)]),
         "actor_id": np.array([a for f in frames for a in f.actors.ids], dtype="U24"),
         "actors": _cat([f.features for f in frames], (ACTOR_FEATURES,), np.float32),
         "actor_class": _cat([f.actors.cls for f in frames], (), np.int64),

@@ -13,8 +13,10 @@ import numpy as np
 
 from datamodules.constants import (
     CORRIDOR_RADIUS_M,
+    CYCLIST,
     DIST_SCALE_M,
     MIN_CLOSING_SPEED_MPS,
+    PEDESTRIAN,
     RELVEL_SCALE_MPS,
     TTC_THRESHOLD_S,
     W_D,
@@ -28,7 +30,6 @@ from datamodules.constants import (
 
 COMPONENTS = ("dist", "relvel", "ttc", "lane", "vru", "overlap")
 WEIGHTS = np.array([W_D, W_V, W_TTC, W_L, W_VRU, W_O])
-PEDESTRIAN, CYCLIST = 1, 2
 
 
 @dataclass

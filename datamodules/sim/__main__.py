@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from datamodules.cli import add_engine_arguments, image_size
-from datamodules.sim.errors import SimError
+from datamodules.errors import command
 from datamodules.sim.presets import PRESETS, get_preset
 from datamodules.sim.towns import TOWNS
 
@@ -36,6 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from datamodules.sim.generate import generate
@@ -51,9 +52,6 @@ def main(argv: list[str] | None = None) -> int:
         summary = generate(
             args.out, preset, args.seed, args.workers, progress=not args.quiet, ray=args.ray
         )
-    except SimError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print("interrupted: complete routes were kept, partial ones removed", file=sys.stderr)
         return 130

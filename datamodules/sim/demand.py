@@ -146,6 +146,47 @@ def _preload(path: Path) -> None:
     path.write_text(text)
 
 
+# randomTrips options per kind of road user: (trip file, density field, options in order).
+TRIP_KINDS = (
+    (
+        "vehicles",
+        "vehicles",
+        {
+            "--vclass": "passenger",
+            "--fringe-factor": "2",
+            "--min-distance": "150",
+            "--trip-attributes": 'type="vehmix" departLane="best" departSpeed="max" departPos="random"',
+            "--prefix": "v",
+        },
+    ),
+    (
+        "bicycles",
+        "bicycles",
+        {
+            "--vclass": "bicycle",
+            "--min-distance": "100",
+            "--trip-attributes": 'type="bicycle" departLane="best" departPos="random"',
+            "--prefix": "b",
+        },
+    ),
+    (
+        "pedestrians",
+        "pedestrians",
+        {
+            "--pedestrians": None,
+            "--min-distance": "60",
+            "--max-distance": "600",
+            "--trip-attributes": 'type="walker" departPos="random"',
+            "--prefix": "p",
+        },
+    ),
+)
+
+
+def _options(options: dict[str, str | None]) -> list[str]:
+    return [a for k, v in options.items() for a in ((k,) if v is None else (k, v))]
+
+
 def write_demand(net: Path, out_dir: Path, seed: int, end_s: float, dens: Densities) -> list[Path]:
     """Write the vehicle, bicycle and pedestrian trip files for one route."""
     vtypes = out_dir / "vtypes.add.xml"
@@ -153,78 +194,22 @@ def write_demand(net: Path, out_dir: Path, seed: int, end_s: float, dens: Densit
     span = f"{end_s + PRELOAD_S:.1f}"
     # SUMO routes the trips at insertion and drops the unroutable ones (--ignore-route-errors),
     # so the duarouter validation pass is skipped.
-    common = [
-        "-n",
-        str(net),
-        "-a",
-        str(vtypes),
-        "-b",
-        "0",
-        "-e",
-        span,
-        "--random-depart",
-        "--no-validate",
-    ]
+    common = ["-n", str(net), "-a", str(vtypes), "-b", "0", "-e", span]
+    common += ["--random-depart", "--no-validate"]
     files = []
-    jobs = (
-        (
-            "vehicles",
-            dens.vehicles,
-            [
-                "--vclass",
-                "passenger",
-                "--fringe-factor",
-                "2",
-                "--min-distance",
-                "150",
-                "--trip-attributes",
-                'type="vehmix" departLane="best" departSpeed="max" departPos="random"',
-                "--prefix",
-                "v",
-            ],
-        ),
-        (
-            "bicycles",
-            dens.bicycles,
-            [
-                "--vclass",
-                "bicycle",
-                "--min-distance",
-                "100",
-                "--trip-attributes",
-                'type="bicycle" departLane="best" departPos="random"',
-                "--prefix",
-                "b",
-            ],
-        ),
-        (
-            "pedestrians",
-            dens.pedestrians,
-            [
-                "--pedestrians",
-                "--min-distance",
-                "60",
-                "--max-distance",
-                "600",
-                "--trip-attributes",
-                'type="walker" departPos="random"',
-                "--prefix",
-                "p",
-            ],
-        ),
-    )
-    for offset, (name, density, extra) in enumerate(jobs):
+    for offset, (name, field_name, extra) in enumerate(TRIP_KINDS):
+        density = getattr(dens, field_name)
         if density <= 0:
             continue
         path = out_dir / f"{name}.trips.xml"
+        seed_args = ["--seed", str(seed * 7 + offset)]
         _random_trips(
             [
                 *common,
                 "--insertion-density",
                 f"{density:.3f}",
-                "--seed",
-                str(seed * 7 + offset),
-                *extra,
+                *seed_args,
+                *_options(extra),
                 "-o",
                 str(path),
             ]

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from datamodules.errors import UserError
 
-class SimError(RuntimeError):
+
+class SimError(UserError, RuntimeError):
     """A problem the user can fix; printed as one message by the CLI, which exits non-zero."""
 
     def __init__(self, problem: str, fix: str) -> None:

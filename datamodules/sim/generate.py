@@ -19,6 +19,7 @@ from collections import Counter
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from datamodules.constants import CLASSES
 from datamodules.files import atomic_write_text
 from datamodules.lmdrive.conventions import (
     ACTOR_RADIUS_M,
@@ -37,10 +38,9 @@ from datamodules.sim.towns import build_town, get_town, sumo_version
 from datamodules.sim.weather import get_weather
 from datamodules.sim.writer import RouteWriter, ahead_points, frame_flags, plan_steps
 
-SIM_VERSION = "1.0"
+SIM_VERSION = "1.1"  # 1.1: actors_far/
 SUMMARY_FILE = "generation_summary.json"
 INDEX_FILE = "dataset_index.txt"
-CLASSES = ("vehicle", "pedestrian", "cyclist")
 
 
 @dataclass(frozen=True)
@@ -109,6 +109,16 @@ def _existing(job: RouteJob, town_id: str, weather_id: int) -> Path | None:
     return None
 
 
+@dataclass(frozen=True)
+class Attempt:
+    """The attempt that produced an episode, and what the earlier ones cost."""
+
+    seed: int
+    number: int
+    discarded: Counter
+    timing: Counter
+
+
 def run_route(job: RouteJob) -> dict:
     """Simulate, render and write one route; returns its statistics."""
     preset = job.preset
@@ -150,12 +160,40 @@ def run_route(job: RouteJob) -> dict:
             shutil.rmtree(scratch, ignore_errors=True)
             timing["sumo_s"] += time.perf_counter() - t0
         return _write_route(
-            job, town, weather, renderer, episode, rseed, attempt, discarded, timing
+            job, town, weather, renderer, episode, Attempt(rseed, attempt, discarded, timing)
         )
     return {"kept": False, "discarded": dict(discarded), "timing": dict(timing), "frames": 0}
 
 
-def _write_route(job, town, weather, renderer, episode, rseed, attempt, discarded, timing) -> dict:
+class RouteTally:
+    """What a route's frames add up to: actors within 50 m by class, the interaction flags,
+    and every actor's class and size (``sim_actors.json``)."""
+
+    def __init__(self) -> None:
+        self.counts = {c: 0 for c in CLASSES}
+        self.flags: Counter = Counter()
+        self.sim_actors: dict[str, dict] = {}
+
+    def add(self, frame, flags) -> None:
+        self.flags["lead_vehicle"] += flags.lead_vehicle
+        self.flags["red_light_wait"] += flags.red_light_wait
+        self.flags["vru_yield"] += flags.vru_yield
+        r2 = ACTOR_RADIUS_M**2
+        for a in (frame.ego, *frame.actors):
+            if str(a.uid) not in self.sim_actors:
+                self.sim_actors[str(a.uid)] = {
+                    "class": a.kind,
+                    "type": a.type_id,
+                    "sumo_id": a.sumo_id,
+                    "length": a.length,
+                    "width": a.width,
+                    "height": a.height,
+                }
+            if a is not frame.ego and (a.x - frame.ego.x) ** 2 + (a.y - frame.ego.y) ** 2 <= r2:
+                self.counts[a.kind] += 1
+
+
+def _write_route(job: RouteJob, town, weather, renderer, episode, attempt: Attempt) -> dict:
     preset = job.preset
     name = (
         f"routes_{town.town_id}_{length_class(episode.plan.length)}_w{weather.weather_id}_"
@@ -163,29 +201,12 @@ def _write_route(job, town, weather, renderer, episode, rseed, attempt, discarde
     )
     writer = RouteWriter(job.out, name, preset.masks)
     lights = {h.uid: h for h in episode.lights}
-    steps = plan_steps(episode)
-    counts = {c: 0 for c in CLASSES}
-    flags_count = Counter()
-    sim_actors: dict[str, dict] = {}
-    r2 = ACTOR_RADIUS_M**2
+    tally = RouteTally()
+    timing = attempt.timing
     try:
-        for i, (frame, step) in enumerate(zip(episode.frames, steps, strict=True)):
+        for i, (frame, step) in enumerate(zip(episode.frames, plan_steps(episode), strict=True)):
             flags = frame_flags(frame, ahead_points(step))
-            flags_count["lead_vehicle"] += flags.lead_vehicle
-            flags_count["red_light_wait"] += flags.red_light_wait
-            flags_count["vru_yield"] += flags.vru_yield
-            for a in (frame.ego, *frame.actors):
-                if str(a.uid) not in sim_actors:
-                    sim_actors[str(a.uid)] = {
-                        "class": a.kind,
-                        "type": a.type_id,
-                        "sumo_id": a.sumo_id,
-                        "length": a.length,
-                        "width": a.width,
-                        "height": a.height,
-                    }
-                if a is not frame.ego and (a.x - frame.ego.x) ** 2 + (a.y - frame.ego.y) ** 2 <= r2:
-                    counts[a.kind] += 1
+            tally.add(frame, flags)
             t0 = time.perf_counter()
             heads = [(lights[u], s) for u, s in sorted(frame.light_states.items())]
             out = renderer.render(frame.ego, frame.actors, heads, weather, masks=preset.masks)
@@ -193,56 +214,63 @@ def _write_route(job, town, weather, renderer, episode, rseed, attempt, discarde
             writer.write_frame(i, frame, step, flags, weather, lights, out.rgb, out.ids)
             timing["render_s"] += t1 - t0
             timing["write_s"] += time.perf_counter() - t1
-        n = len(episode.frames)
         stats = {
             "kept": True,
-            "frames": n,
-            "actors": counts,
-            "flags": dict(flags_count),
+            "frames": len(episode.frames),
+            "actors": tally.counts,
+            "flags": dict(tally.flags),
             "arrived": episode.arrived,
         }
-        meta = {
-            "route": name,
-            "route_index": job.index,
-            "town": town.town_id,
-            "town_name": town.name,
-            "town_layout": town.layout,
-            "weather_id": weather.weather_id,
-            "weather": weather.name,
-            "dataset_seed": job.seed,
-            "route_seed": rseed,
-            "attempt": attempt,
-            "preset": preset.name,
-            "frame_rate_hz": FRAME_RATE_HZ,
-            "num_frames": n,
-            "resolution": list(preset.resolution),
-            "camera_rig": rig_as_json(),
-            "ego_id": str(episode.frames[0].ego.uid),
-            "ego_route_edges": episode.route_edges,
-            "route_length_m": round(episode.plan.length, 2),
-            "arrived": episode.arrived,
-            "densities": asdict(episode.densities),
-            "instance_masks": preset.masks,
-            "conventions": {
-                "world": "CARLA-style: x east, y south (left-handed), yaw clockwise from +x",
-                "loc_z": "vehicles: bottom of the body; walkers: centre",
-                "cyclists": CYCLIST_RULE,
-                "instance_full": "uint16 PNG, views stacked front/left/right/rear, pixel = actor id, 0 = none",
-                "ego_drawn": False,
-            },
-            "versions": {
-                "simulator": SIM_VERSION,
-                "sumo": sumo_version(),
-                "renderer": _WORKER.get("gl_renderer", "unknown"),
-                "git_revision": git_revision(),
-            },
-            "stats": stats,
-        }
-        writer.finish(meta, sim_actors)
+        writer.finish(
+            route_meta(job, name, town, weather, episode, attempt, stats), tally.sim_actors
+        )
     except BaseException:
         writer.abort()
         raise
-    return {**stats, "discarded": dict(discarded), "timing": dict(timing)}
+    return {**stats, "discarded": dict(attempt.discarded), "timing": dict(timing)}
+
+
+def route_meta(job: RouteJob, name: str, town, weather, episode, attempt: Attempt, stats) -> dict:
+    """``meta.json``: where, when and how the route was made."""
+    preset = job.preset
+    return {
+        "route": name,
+        "route_index": job.index,
+        "town": town.town_id,
+        "town_name": town.name,
+        "town_layout": town.layout,
+        "weather_id": weather.weather_id,
+        "weather": weather.name,
+        "dataset_seed": job.seed,
+        "route_seed": attempt.seed,
+        "attempt": attempt.number,
+        "preset": preset.name,
+        "frame_rate_hz": FRAME_RATE_HZ,
+        "num_frames": len(episode.frames),
+        "resolution": list(preset.resolution),
+        "camera_rig": rig_as_json(),
+        "ego_id": str(episode.frames[0].ego.uid),
+        "ego_route_edges": episode.route_edges,
+        "route_length_m": round(episode.plan.length, 2),
+        "arrived": episode.arrived,
+        "densities": asdict(episode.densities),
+        "instance_masks": preset.masks,
+        "conventions": {
+            "world": "CARLA-style: x east, y south (left-handed), yaw clockwise from +x",
+            "loc_z": "vehicles: bottom of the body; walkers: centre",
+            "cyclists": CYCLIST_RULE,
+            "instance_full": "uint16 PNG, views stacked front/left/right/rear, pixel = actor id, 0 = none",
+            "actors_far": "actors_data rows of the road users beyond 50 m and within 120 m",
+            "ego_drawn": False,
+        },
+        "versions": {
+            "simulator": SIM_VERSION,
+            "sumo": sumo_version(),
+            "renderer": _WORKER.get("gl_renderer", "unknown"),
+            "git_revision": git_revision(),
+        },
+        "stats": stats,
+    }
 
 
 # --- orchestration -----------------------------------------------------------------------

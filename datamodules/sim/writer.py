@@ -140,6 +140,97 @@ def _light_row(h: LightHead, state: LightState) -> dict:
     }
 
 
+def measurements_json(frame: Frame, step, flags: FrameFlags, weather: Weather) -> dict:
+    """LMDrive's ``measurements`` record of one frame."""
+    ego = frame.ego
+    wx, wy = _world(ego.x, ego.y)
+    gx, gy = _gps(ego.x, ego.y)
+    yaw_c = -ego.yaw
+    tx, ty = _gps(*step.target)
+    nx, ny = _gps(*step.near_node)
+    yaw_rate = frame.yaw_rate
+    steer = -math.atan(WHEELBASE_M * yaw_rate / max(frame.speed, 0.5)) / MAX_STEER_RAD
+    brake = frame.accel < -0.5 or (frame.speed < 0.1 and frame.accel <= 0.0)
+    hazard = bool(
+        flags.vehicle_hazards or flags.bike_hazards or flags.pedestrian_hazards or flags.red_lights
+    )
+    affected = -1
+    if frame.next_light is not None and frame.next_light[1] <= 50.0:
+        affected = frame.next_light[0]
+    future = [
+        [_r(p), _r(q), int(o)]
+        for (p, q), o in zip((_gps(x, y) for x, y in step.future), step.future_options, strict=True)
+    ]
+    return {
+        "x": _r(wx),
+        "y": _r(wy),
+        "theta": _r(compass_from_world_yaw(yaw_c), 6),
+        "speed": _r(frame.speed),
+        "target_speed": 0.0 if hazard else _r(frame.speed_limit),
+        "steer": _r(max(-1.0, min(1.0, steer)), 3),
+        "throttle": _r(0.0 if brake else max(0.0, min(0.75, frame.accel / 2.6)), 3),
+        "brake": bool(brake),
+        "gps_x": _r(gx),
+        "gps_y": _r(gy),
+        "command": int(step.command),
+        "gt_command": int(step.gt_command),
+        "x_command": _r(tx),
+        "y_command": _r(ty),
+        "near_node_x": _r(nx),
+        "near_node_y": _r(ny),
+        "far_node_x": _r(tx),
+        "far_node_y": _r(ty),
+        "future_waypoints": future,
+        "weather": weather.as_carla_dict(),
+        "weather_id": weather.weather_id,
+        "is_junction": frame.on_junction,
+        "should_slow": int(frame.on_junction or step.command in _TURNS),
+        "should_brake": int(hazard),
+        "is_vehicle_present": flags.vehicle_hazards,
+        "is_bike_present": flags.bike_hazards,
+        "is_lane_vehicle_present": [],
+        "is_junction_vehicle_present": [],
+        "is_pedestrian_present": flags.pedestrian_hazards,
+        "is_red_light_present": flags.red_lights,
+        "is_stop_sign_present": [],
+        "affected_light_id": affected,
+    }
+
+
+def actor_rows(frame: Frame, lights: dict[int, LightHead]) -> tuple[dict, dict]:
+    """``actors_data`` (the ego, road users within 50 m, lights within 70 m) and
+    ``actors_far`` (road users beyond 50 m) of one frame."""
+    ego = frame.ego
+    actors = {str(ego.uid): _actor_row(ego)}
+    far = {}
+    r2 = ACTOR_RADIUS_M**2
+    for a in frame.actors:
+        near = (a.x - ego.x) ** 2 + (a.y - ego.y) ** 2 <= r2
+        (actors if near else far)[str(a.uid)] = _actor_row(a)
+    l2 = LIGHT_RADIUS_M**2
+    for uid, state in sorted(frame.light_states.items()):
+        head = lights[uid]
+        if (head.x - ego.x) ** 2 + (head.y - ego.y) ** 2 <= l2:
+            actors[str(uid)] = _light_row(head, state)
+    return actors, far
+
+
+def sim_state_json(frame: Frame, flags: FrameFlags) -> dict:
+    """The simulator's own per-frame extras (``sim_state``)."""
+    return {
+        "time": _r(frame.time, 2),
+        "accel": _r(frame.accel),
+        "yaw_rate": _r(frame.yaw_rate, 5),
+        "lane_id": frame.lane_id,
+        "lane_pos": _r(frame.lane_pos),
+        "leader_gap": None if frame.leader_gap is None else _r(frame.leader_gap),
+        "leader_kind": frame.leader_kind,
+        "lead_vehicle": flags.lead_vehicle,
+        "red_light_wait": flags.red_light_wait,
+        "vru_yield": flags.vru_yield,
+    }
+
+
 class RouteWriter:
     """Writes a route into ``<root>/.tmp-<name>`` and renames it into place when complete."""
 
@@ -151,7 +242,12 @@ class RouteWriter:
         self.final = root / name
         if self.tmp.exists():
             shutil.rmtree(self.tmp)
-        folders = [f"rgb_{v}" for v in VIEWS] + ["measurements", "actors_data", "sim_state"]
+        folders = [f"rgb_{v}" for v in VIEWS] + [
+            "measurements",
+            "actors_data",
+            "actors_far",
+            "sim_state",
+        ]
         if masks:
             folders.append("instance_full")
         for folder in folders:
@@ -168,89 +264,13 @@ class RouteWriter:
         rgb: np.ndarray,
         ids: np.ndarray | None,
     ) -> None:
-        ego = frame.ego
-        wx, wy = _world(ego.x, ego.y)
-        gx, gy = _gps(ego.x, ego.y)
-        yaw_c = -ego.yaw
-        tx, ty = _gps(*step.target)
-        nx, ny = _gps(*step.near_node)
-        yaw_rate = frame.yaw_rate
-        steer = -math.atan(WHEELBASE_M * yaw_rate / max(frame.speed, 0.5)) / MAX_STEER_RAD
-        brake = frame.accel < -0.5 or (frame.speed < 0.1 and frame.accel <= 0.0)
-        hazard = bool(
-            flags.vehicle_hazards
-            or flags.bike_hazards
-            or flags.pedestrian_hazards
-            or flags.red_lights
-        )
-        affected = -1
-        if frame.next_light is not None and frame.next_light[1] <= 50.0:
-            affected = frame.next_light[0]
-        future = [
-            [_r(p), _r(q), int(o)]
-            for (p, q), o in zip(
-                (_gps(x, y) for x, y in step.future), step.future_options, strict=True
-            )
-        ]
-        measurements = {
-            "x": _r(wx),
-            "y": _r(wy),
-            "theta": _r(compass_from_world_yaw(yaw_c), 6),
-            "speed": _r(frame.speed),
-            "target_speed": 0.0 if hazard else _r(frame.speed_limit),
-            "steer": _r(max(-1.0, min(1.0, steer)), 3),
-            "throttle": _r(0.0 if brake else max(0.0, min(0.75, frame.accel / 2.6)), 3),
-            "brake": bool(brake),
-            "gps_x": _r(gx),
-            "gps_y": _r(gy),
-            "command": int(step.command),
-            "gt_command": int(step.gt_command),
-            "x_command": _r(tx),
-            "y_command": _r(ty),
-            "near_node_x": _r(nx),
-            "near_node_y": _r(ny),
-            "far_node_x": _r(tx),
-            "far_node_y": _r(ty),
-            "future_waypoints": future,
-            "weather": weather.as_carla_dict(),
-            "weather_id": weather.weather_id,
-            "is_junction": frame.on_junction,
-            "should_slow": int(frame.on_junction or step.command in _TURNS),
-            "should_brake": int(hazard),
-            "is_vehicle_present": flags.vehicle_hazards,
-            "is_bike_present": flags.bike_hazards,
-            "is_lane_vehicle_present": [],
-            "is_junction_vehicle_present": [],
-            "is_pedestrian_present": flags.pedestrian_hazards,
-            "is_red_light_present": flags.red_lights,
-            "is_stop_sign_present": [],
-            "affected_light_id": affected,
-        }
-        actors = {str(ego.uid): _actor_row(ego)}
-        r2 = ACTOR_RADIUS_M**2
-        for a in frame.actors:
-            if (a.x - ego.x) ** 2 + (a.y - ego.y) ** 2 <= r2:
-                actors[str(a.uid)] = _actor_row(a)
-        l2 = LIGHT_RADIUS_M**2
-        for uid, state in sorted(frame.light_states.items()):
-            head = lights[uid]
-            if (head.x - ego.x) ** 2 + (head.y - ego.y) ** 2 <= l2:
-                actors[str(uid)] = _light_row(head, state)
-        sim_state = {
-            "time": _r(frame.time, 2),
-            "accel": _r(frame.accel),
-            "yaw_rate": _r(yaw_rate, 5),
-            "lane_id": frame.lane_id,
-            "lane_pos": _r(frame.lane_pos),
-            "leader_gap": None if frame.leader_gap is None else _r(frame.leader_gap),
-            "leader_kind": frame.leader_kind,
-            "lead_vehicle": flags.lead_vehicle,
-            "red_light_wait": flags.red_light_wait,
-            "vru_yield": flags.vru_yield,
-        }
+        measurements = measurements_json(frame, step, flags, weather)
+        actors, far = actor_rows(frame, lights)
+        sim_state = sim_state_json(frame, flags)
         stem = f"{index:04d}"
         (self.tmp / "measurements" / f"{stem}.json").write_text(json.dumps(measurements))
         (self.tmp / "actors_data" / f"{stem}.json").write_text(json.dumps(actors))
+        (self.tmp / "actors_far" / f"{stem}.json").write_text(json.dumps(far))
         (self.tmp / "sim_state" / f"{stem}.json").write_text(json.dumps(sim_state))
         h = rgb.shape[0] // len(VIEWS)
         for i, view in enumerate(VIEWS):

@@ -5,11 +5,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from datamodules.constants import H
+from datamodules.constants import CLASSES, H
 from datamodules.dataset import history_frames
 from datamodules.errors import DataError
 from datamodules.lmdrive.conventions import VIEWS, RoadOption
-from datamodules.lmdrive.reader import CLASSES, Route, RouteInfo, parse_town_weather
+from datamodules.lmdrive.reader import Route, RouteInfo, parse_town_weather
 from datamodules.sidecar.generator import RouteLabeler, image_size
 from datamodules.sidecar.relevance import COMPONENTS
 

@@ -1,0 +1,82 @@
+# Simulator-state, road users only† (sim_state_ru), paper preset. Written by python -m lit_modules.presets.
+seed_everything: 0
+trainer:
+  default_root_dir: runs/paper/sim_state_ru/seed0
+  accelerator: auto
+  devices: 1
+  gradient_clip_val: 1.0
+  log_every_n_steps: 10
+  max_steps: 50000
+  max_epochs: 12
+  precision: bf16-mixed
+  val_check_interval: 2000
+  check_val_every_n_epoch: null
+model:
+  config_id: sim_state_ru
+  interface: sim_state_ru
+  encoder:
+    backbone: convnext_tiny
+    pretrained_path: null
+  planner:
+    hidden: 512
+    layers: 8
+    heads: 8
+    mlp_ratio: 4.0
+    dropout: 0.1
+    slot_layers: 3
+  losses:
+    wp: 1.0
+    obj: 0.0
+    attr: 0.0
+    sel: 0.0
+    dyn: 0.0
+    fwd: 0.5
+    wpd: 0.0
+    final: 0.0
+    fwdT: 0.0
+    sel_rank: 0.0
+    scaled: false
+  n_slots: 16
+  k: 5
+  lr: 0.0002
+  weight_decay: 0.0001
+  lr_schedule: constant
+  warmup_steps: 0
+data:
+  root: data/lmdrive
+  image_size:
+  - 224
+  - 224
+  history: 3
+  batch_size: 128
+  num_workers: 8
+  pin_memory: true
+  sample_interval: 1
+  eval_sample_interval: 1
+  subset_val_size: 4096
+  labels_dir: null
+  build_labels: true
+  label_workers: 2
+  generate_preset: null
+  split_mode: route
+  split_ratio:
+  - 0.759129
+  - 0.120435
+  - 0.120435
+  split_seed: 0
+  views:
+  - front
+  - left
+  - right
+  - rear
+  seed: 0
+  teacher: none
+  teacher_file: null
+  sidecar_in_eval: true
+  cache: true
+  cache_dir: null
+run:
+  checkpoint_every_n_steps: 1000
+  subset_val_every_n_steps: 1000
+  early_stop_patience: 4
+  resume: true
