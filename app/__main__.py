@@ -1,4 +1,5 @@
-"""``python -m app --checkpoint PATH [--reports DIR] [--host 127.0.0.1] [--port 8000]``."""
+"""``python -m app --checkpoint A.ckpt [--checkpoint B.ckpt | --checkpoint LADDER_DIR] [--reports DIR]
+[--host 127.0.0.1] [--port 8000] [--max-batch 8] [--max-wait-ms 5]``."""
 
 from __future__ import annotations
 
@@ -12,7 +13,13 @@ from datamodules.errors import command
 @command
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m app", description=__doc__)
-    p.add_argument("--checkpoint", type=Path, required=True, help="a deployable model's checkpoint")
+    p.add_argument(
+        "--checkpoint",
+        type=Path,
+        action="append",
+        required=True,
+        help="a deployable model's checkpoint, or a ladder folder (its runs' best.ckpt); repeatable",
+    )
     p.add_argument(
         "--reports",
         type=Path,
@@ -22,6 +29,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--port", type=int, default=8000)
     p.add_argument("--max-body-mb", type=float, default=32.0, help="larger request bodies get 413")
     p.add_argument("--workers-threads", type=int, default=None, help="torch intra-op threads")
+    p.add_argument("--max-batch", type=int, default=8, help="requests per batched forward")
+    p.add_argument(
+        "--max-wait-ms",
+        type=float,
+        default=5.0,
+        help="how long a forward waits for requests still being decoded",
+    )
     args = p.parse_args(argv)
     import torch
     import uvicorn
@@ -30,7 +44,13 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.workers_threads:
         torch.set_num_threads(args.workers_threads)
-    app = create_app(args.checkpoint, args.reports, int(args.max_body_mb * 1024 * 1024))
+    app = create_app(
+        args.checkpoint,
+        args.reports,
+        int(args.max_body_mb * 1024 * 1024),
+        args.max_batch,
+        args.max_wait_ms,
+    )
     uvicorn.run(app, host=args.host, port=args.port, log_level="info")
     return 0
 

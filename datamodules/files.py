@@ -2,16 +2,19 @@
 
 from __future__ import annotations
 
+import fcntl
 import os
 import shutil
+import uuid
 from collections.abc import Callable
 from contextlib import contextmanager
 from pathlib import Path
 
 
 def temp_sibling(path: Path) -> Path:
-    """``.<name>.tmp`` beside ``path``: same filesystem, so the final rename is atomic."""
-    return path.with_name(f".{path.name}.tmp")
+    """A hidden name beside ``path``: same filesystem, so the final rename is atomic; unique per
+    call, so two processes writing the same output never share (or delete) a temporary."""
+    return path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
 
 
 def atomic_write_text(path: Path, text: str) -> None:
@@ -42,6 +45,23 @@ def atomic_directory(path: Path):
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    if path.exists():
-        shutil.rmtree(path)
+    old = temp_sibling(path) if path.exists() else None
+    if old is not None:
+        path.rename(old)  # readers holding the old files keep them until they close them
     tmp.rename(path)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+@contextmanager
+def exclusive_lock(path: Path):
+    """Hold an exclusive advisory lock on ``path`` (created if absent): processes preparing
+    the same dataset at once (a ladder's parallel fits) take turns instead of racing."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)

@@ -15,12 +15,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from datamodules.errors import DataError
+from datamodules.files import exclusive_lock
 from datamodules.frame_cache.build import build_frame_cache, failed_routes
 from datamodules.frame_cache.store import CacheKey, cache_status
 from datamodules.lmdrive.reader import INDEX_FILE, Route, RouteInfo, list_routes
 from datamodules.parallel import Engine
 from datamodules.sidecar.build import SUMMARY_FILE, build_labels
-from datamodules.sidecar.generator import label_status
+from datamodules.sidecar.generator import label_dir, label_status, unreadable_label_array
+
+LOCK_FILE = ".prepare.lock"
 
 
 @dataclass(frozen=True)
@@ -65,20 +68,33 @@ def unusable_routes(prep: Preparation) -> set[str]:
 
 
 def _problems(
-    infos: list[RouteInfo], status: Callable[[Route], str], skip: set[str]
+    infos: list[RouteInfo],
+    status: Callable[[Route], str],
+    skip: set[str],
+    name: Callable[[Route, str], str] = lambda route, status: route.info.name,
 ) -> dict[str, list[str]]:
-    """Routes whose derived data is not ``ok``, by status (missing, stale, foreign)."""
+    """Routes whose derived data is not ``ok``, by status (missing, stale, foreign, corrupt)."""
     out: dict[str, list[str]] = {}
     for info in infos:
         if info.name not in skip:
-            s = status(Route(info))
+            route = Route(info)
+            s = status(route)
             if s != "ok":
-                out.setdefault(s, []).append(info.name)
+                out.setdefault(s, []).append(name(route, s))
     return out
 
 
 def label_problems(prep: Preparation, infos: list[RouteInfo]) -> dict[str, list[str]]:
-    return _problems(infos, lambda r: label_status(r, prep.labels_root), failed_label_routes(prep))
+    """Label problems by status; a corrupt route is named by its damaged file."""
+
+    def name(route: Route, status: str) -> str:
+        if status == "corrupt":
+            return str(unreadable_label_array(label_dir(route.path, prep.labels_root)))
+        return route.info.name
+
+    return _problems(
+        infos, lambda r: label_status(r, prep.labels_root), failed_label_routes(prep), name
+    )
 
 
 def cache_problems(prep: Preparation, infos: list[RouteInfo]) -> dict[str, list[str]]:
@@ -89,7 +105,13 @@ def cache_problems(prep: Preparation, infos: list[RouteInfo]) -> dict[str, list[
 
 def prepare(prep: Preparation) -> None:
     """Generate (an embedded preset, when the root holds no dataset), then build what is
-    missing or out of date: labels (when allowed) and the frame cache (when used)."""
+    missing or out of date: labels (when allowed) and the frame cache (when used). One
+    process at a time per dataset: the others wait, then find everything up to date."""
+    with exclusive_lock((prep.cache_root or prep.labels_root or prep.root) / LOCK_FILE):
+        _prepare(prep)
+
+
+def _prepare(prep: Preparation) -> None:
     if prep.generate_preset and not (prep.root / INDEX_FILE).exists():
         _generate(prep)
     if prep.build_labels and label_problems(prep, list_routes(prep.root)):

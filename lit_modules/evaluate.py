@@ -2,7 +2,8 @@
 
 Writes ``{config}_seed{seed}_{split}.parquet`` (one row per sample; schema in the README)
 and, for student-interface models, ``{config}_seed{seed}_{split}.diagnostics.json`` with
-the learned actor diagnostics. The test split is evaluated once: existing test records
+the learned actor diagnostics, and appends a line to the folder's ``evaluations.jsonl``
+ledger. The test split is evaluated once: existing test records
 are never overwritten unless ``--force`` is given. Parameter-free references
 (``const_vel``) are evaluated from their config: ``--config configs/cpu/const_vel.yaml``.
 """
@@ -12,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +33,7 @@ from lit_modules.provenance import provenance
 from lit_modules.records import (
     DYN_COLUMNS,
     DYN_CV_COLUMNS,
+    EVALUATION_LOG,
     NEAR_ACTORS_M,
     OWN_HITS,
     SELECTOR_COUNTS,
@@ -171,14 +174,30 @@ def evaluate(
             new |= {name: [None] * b for name in STUDENT_COLUMNS}
         for name, values in new.items():
             rows[name] += values
-    _write(target, pa.table(rows, schema=record_schema()), cfg, entry, run_cfg, ckpt, split)
-    if health is not None:
+    if health is not None:  # before the records: their existence marks the evaluation done
         values = {k: float(v) for k, v in health.compute().items()}
         atomic_write_text(
             target.with_name(target.name.replace(".parquet", ".diagnostics.json")),
             json.dumps({"config": cfg.config_id, "seed": seed, "split": split, **values}, indent=2),
         )
+    _write(target, pa.table(rows, schema=record_schema()), cfg, entry, run_cfg, ckpt, split)
+    _log_evaluation(out_dir, target, cfg.config_id, seed, split, ckpt)
     return target
+
+
+def _log_evaluation(out_dir: Path, target: Path, cid: str, seed: int, split: str, ckpt) -> None:
+    """Append the evaluation to the folder's ledger, so "the test split was evaluated once"
+    can be audited after the fact (one line per records file written)."""
+    line = {
+        "records": target.name,
+        "config": cid,
+        "seed": seed,
+        "split": split,
+        "checkpoint": str(ckpt) if ckpt else "",
+        "time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+    with open(out_dir / EVALUATION_LOG, "a") as log:
+        log.write(json.dumps(line) + "\n")
 
 
 def _write(target: Path, table: pa.Table, cfg, entry: dict, run_cfg: dict, ckpt, split) -> None:

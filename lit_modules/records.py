@@ -25,6 +25,8 @@ STUDENT_COLUMNS = (
     *SLOT_SPREADS,
 )
 NEAR_ACTORS_M = 20.0
+# The records folder's append-only ledger: one JSON line per records file written.
+EVALUATION_LOG = "evaluations.jsonl"
 
 
 def records_name(config_id: str, seed: int, split: str) -> str:

@@ -231,6 +231,13 @@ def _tables(results: dict, names: dict, configs: list[str]) -> dict:
         "splits": results["splits"],
         "provenance": provenance,
         "configs": {k: v for k, v in results["meta"].get("run_configs", {}).items() if v},
+        "deployable": [
+            c
+            for c in configs
+            if c in ALL
+            and get_interface(ALL[c].interface).deployable
+            and get_interface(ALL[c].interface).trainable
+        ],
     }
 
 

@@ -86,7 +86,11 @@ def _multipart(history=2):
 
 
 def test_health_models_docs(client):
-    assert client.get("/healthz").json() == {"status": "ok", "model": "ru_sidecar"}
+    assert client.get("/healthz").json() == {
+        "status": "ok",
+        "models": ["ru_sidecar"],
+        "queued": {"ru_sidecar": 0},
+    }
     m = client.get("/models").json()["models"][0]
     assert m["config_id"] == "ru_sidecar" and m["interface"] == "student"
     assert (
@@ -200,12 +204,13 @@ def test_body_limit_token_and_paths(served, monkeypatch):
     ckpt, reports, out = served
     small = TestClient(create_app(ckpt, reports, max_body_bytes=20_000))
     _error(small.post("/predict", json=_payload()), 413, "byte limit")
-    big = b"x" * 50_000
-    assert small.post(
+    # A streamed body that declares no length is cut off at the limit all the same.
+    streamed = small.post(
         "/predict",
-        content=big,
-        headers={"content-type": "application/json", "transfer-encoding": "chunked"},
-    ).status_code in (413, 422)
+        content=(b"x" * 10_000 for _ in range(5)),
+        headers={"content-type": "application/json"},
+    )
+    _error(streamed, 413, "byte limit")
     monkeypatch.setenv(TOKEN_ENV, "s3cret")
     guarded = TestClient(create_app(ckpt, reports))
     assert guarded.post("/predict", json=_payload()).status_code == 401
@@ -239,7 +244,10 @@ def test_concurrent_requests_are_consistent(client):
     with ThreadPoolExecutor(8) as pool:
         results = list(pool.map(lambda _: client.post("/predict", json=payload), range(16)))
     assert all(r.status_code == 200 for r in results)
-    assert len({json.dumps(r.json()["waypoints"]) for r in results}) == 1
+    # Concurrent requests share micro-batches; a batched forward equals a single one to
+    # float rounding, not bit for bit.
+    waypoints = np.array([r.json()["waypoints"] for r in results])
+    np.testing.assert_allclose(waypoints, waypoints[:1].repeat(len(results), 0), atol=1e-5)
 
 
 @settings(
@@ -271,10 +279,13 @@ def test_dashboard_in_headless_chromium(served):
     import uvicorn
     from playwright.sync_api import sync_playwright
 
-    ckpt, reports, _ = served
+    ckpt, reports, out = served
+    plain = out / "runs" / "plain_wp" / "seed0" / "checkpoints" / "best.ckpt"
     port = _free_port()
     server = uvicorn.Server(
-        uvicorn.Config(create_app(ckpt, reports), host="127.0.0.1", port=port, log_level="warning")
+        uvicorn.Config(
+            create_app([ckpt, plain], reports), host="127.0.0.1", port=port, log_level="warning"
+        )
     )
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
@@ -321,6 +332,36 @@ def test_dashboard_in_headless_chromium(served):
                 "Array.from(document.images).filter(i => !(i.complete && i.naturalWidth > 0)).map(i => i.src)"
             )
             assert page.evaluate("document.images.length") >= 3 and broken == []
+            assert errors == [] and failed == []
+            # The experiment's models, compared live on a test sample.
+            page.click("#compare-link")
+            page.wait_for_selector("#sample option", state="attached")
+            assert page.locator("#models input:checked").count() == 2  # ru_sidecar, plain_wp
+            page.click("#load")
+            page.wait_for_function("!document.getElementById('compare').disabled")
+            page.click("#compare")
+            page.wait_for_selector("#results tbody tr:nth-child(2)")
+            assert "ru_sidecar" in page.inner_text("#results") and "plain_wp" in page.inner_text(
+                "#results"
+            )
+            painted = page.evaluate(
+                """() => ['front-canvas', 'bev-canvas'].map((id) => {
+                    const c = document.getElementById(id);
+                    const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+                    let black = 0, red = 0, drawn = 0;
+                    for (let i = 0; i < d.length; i += 4) {
+                        if (d[i + 3] > 0) drawn++;
+                        if (d[i] < 20 && d[i + 1] < 20 && d[i + 2] < 20 && d[i + 3] > 200) black++;
+                        if (d[i] > 180 && d[i + 1] < 80 && d[i + 2] < 80) red++;
+                    }
+                    return {black, red, drawn};
+                })"""
+            )
+            front, bev = painted
+            # The front view is drawn, with the logged future (black) projected into it; the
+            # bird's-eye view holds the future and ru_sidecar's waypoints (red).
+            assert front["drawn"] == 480 * 360 and front["black"] > 20, painted
+            assert bev["black"] > 20 and bev["red"] > 0, painted
             assert errors == [] and failed == []
             # The API docs render offline: Swagger UI's assets come from the service itself.
             page.goto(f"http://127.0.0.1:{port}/docs")

@@ -48,7 +48,7 @@ def _run(job: LabelJob) -> dict:
         return {"route": job.info.name, "status": "failed", "error": str(exc), "frames": 0}
     return {
         "route": job.info.name,
-        "status": "rebuilt" if status in ("stale", "foreign") else "built",
+        "status": "rebuilt" if status in ("stale", "foreign", "corrupt") else "built",
         "was": status,
         "frames": header["num_frames"],
         "bad_images": header["bad_images"],

@@ -427,9 +427,21 @@ def read_header(folder: Path) -> dict | None:
         return None
 
 
+def unreadable_label_array(folder: Path) -> Path | None:
+    """The first label array that does not open as the numpy file it was written as
+    (truncated or overwritten), or None."""
+    for name in (*FRAME_ARRAYS, *ACTOR_ARRAYS):
+        path = folder / f"{name}.npy"
+        try:
+            np.load(path, mmap_mode="r")
+        except (OSError, ValueError):
+            return path
+    return None
+
+
 def label_status(route: Route, labels_root: Path | None = None) -> str:
-    """``ok``, ``missing``, ``stale`` (other constants or code version) or ``foreign``
-    (built for other data)."""
+    """``ok``, ``missing``, ``stale`` (other constants or code version), ``foreign``
+    (built for other data) or ``corrupt`` (an array file damaged since)."""
     header = read_header(label_dir(route.path, labels_root))
     if header is None:
         return "missing"
@@ -439,6 +451,8 @@ def label_status(route: Route, labels_root: Path | None = None) -> str:
         return "foreign"
     if header.get("generator_hash") != generator_hash():
         return "stale"
+    if unreadable_label_array(label_dir(route.path, labels_root)) is not None:
+        return "corrupt"
     return "ok"
 
 

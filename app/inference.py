@@ -1,0 +1,188 @@
+"""Serving a checkpoint: its input contract, and one inference worker per model that runs
+batched forwards off the event loop.
+
+Request handlers decode images and build inputs in a thread pool, outside any lock, and
+hand them to the model's :class:`BatchWorker`. The worker takes whatever is queued, up to
+``max_batch``; while more requests are being decoded it waits up to ``max_wait_ms`` for
+them, otherwise it runs at once (a lone request never waits). One batched forward, then
+each request gets its own rows.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from concurrent.futures import Future
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+import yaml
+
+from datamodules.constants import CLASSES, HISTORY_STRIDE, WAYPOINT_STEP_S
+from datamodules.lmdrive.conventions import VIEWS, RoadOption
+from datamodules.samples import build_inputs
+from lit_modules.checkpoint import load_module
+from lit_modules.config import ConfigError
+
+
+class Predictor:
+    """A deployable checkpoint, its input contract and a batched forward."""
+
+    def __init__(self, checkpoint: Path):
+        self.module, self.entry = load_module(checkpoint)
+        cfg = self.module.cfg
+        if not cfg.deployable:
+            raise ConfigError(
+                f"{checkpoint} holds {cfg.config_id!r} ({cfg.interface}), which is not deployable"
+            )
+        self.cfg = cfg
+        self.checkpoint = Path(checkpoint)
+        run = self.module.run_config
+        self.run_config = yaml.safe_load(run) if isinstance(run, str) else (run or {})
+        self.views = tuple(self.run_config.get("data", {}).get("views", VIEWS))
+        self.history = cfg.encoder.history
+        self.image_size = tuple(cfg.encoder.image_size)
+
+    @property
+    def name(self) -> str:
+        return self.cfg.config_id
+
+    def describe(self) -> dict:
+        return {
+            "config_id": self.cfg.config_id,
+            "interface": self.cfg.interface,
+            "checkpoint": self.checkpoint.name,
+            "inputs": {
+                "views": list(self.views),
+                "history": self.history,
+                "history_stride_frames": HISTORY_STRIDE,
+                "image_size": list(self.image_size),
+                "commands": {o.name: int(o) for o in RoadOption if o is not RoadOption.VOID},
+            },
+            "outputs": {
+                "waypoints": self.cfg.horizon,
+                "waypoint_spacing_s": WAYPOINT_STEP_S,
+                "frame": "ego: x forward, y left, metres",
+            },
+            "provenance": self.entry.get("provenance", {}),
+        }
+
+    def build(self, frames, ego, command, target_point) -> dict[str, torch.Tensor]:
+        """The inputs group of one request (the training input builder)."""
+        return build_inputs(
+            frames, ego, command, target_point, self.image_size, self.history, self.views
+        )
+
+    @torch.inference_mode()
+    def forward(self, inputs: list[dict[str, torch.Tensor]]) -> list[dict]:
+        """One batched forward; every request's answer, in order."""
+        batch = {k: torch.stack([x[k] for x in inputs]) for k in inputs[0]}
+        out = self.module({"inputs": batch})
+        return [self._answer(out, i) for i in range(len(inputs))]
+
+    def _answer(self, out, i: int) -> dict:
+        result = {
+            "waypoints": out["waypoints"][i].tolist(),
+            "model": self.cfg.interface,
+            "config_id": self.cfg.config_id,
+        }
+        if self.cfg.capabilities.has_slots:
+            s = out["slots"]
+            result["slots"] = [
+                {
+                    "centre": s["centre"][i, j].tolist(),
+                    "class": CLASSES[int(s["class"][i, j].argmax())],
+                    "objectness": float(torch.sigmoid(s["objectness"][i, j])),
+                }
+                for j in range(s["centre"].shape[1])
+            ]
+            result["selected"] = [
+                {
+                    "slot": int(slot),
+                    "score": float(out["scores"][i, slot]),
+                    "future": out["futures"][i, k, :, :2].tolist(),
+                }
+                for k, slot in enumerate(out["selected"][i].tolist())
+            ]
+        return result
+
+
+@dataclass
+class _Job:
+    inputs: dict[str, torch.Tensor]
+    future: Future = field(default_factory=Future)
+
+
+class BatchWorker:
+    """The one thread that runs a model: micro-batches of queued requests."""
+
+    def __init__(self, predictor: Predictor, max_batch: int = 8, max_wait_ms: float = 5.0):
+        if max_batch < 1 or max_wait_ms < 0:
+            raise ConfigError("--max-batch must be >= 1 and --max-wait-ms >= 0")
+        self.predictor = predictor
+        self.max_batch, self.max_wait = max_batch, max_wait_ms / 1000.0
+        self.jobs: queue.Queue[_Job | None] = queue.Queue()
+        self._preparing = 0  # requests being decoded for this model
+        self._lock = threading.Lock()
+        self.batches: list[int] = []  # sizes of the batches run (for tests and figures)
+        self.thread = threading.Thread(
+            target=self._run, name=f"infer-{predictor.name}", daemon=True
+        )
+        self.thread.start()
+
+    def preparing(self, delta: int) -> None:
+        with self._lock:
+            self._preparing += delta
+
+    @property
+    def queued(self) -> int:
+        return self.jobs.qsize()
+
+    def submit(self, inputs: dict[str, torch.Tensor]) -> Future:
+        job = _Job(inputs)
+        self.jobs.put(job)
+        return job.future
+
+    def close(self) -> None:
+        self.jobs.put(None)
+        self.thread.join(timeout=10)
+
+    def _collect(self, first: _Job) -> list[_Job]:
+        batch = [first]
+        deadline = time.monotonic() + self.max_wait
+        while len(batch) < self.max_batch:
+            try:
+                job = self.jobs.get_nowait()
+            except queue.Empty:
+                with self._lock:
+                    coming = self._preparing > 0
+                left = deadline - time.monotonic()
+                if not coming or left <= 0:
+                    break
+                try:
+                    job = self.jobs.get(timeout=min(left, 0.001))
+                except queue.Empty:
+                    continue
+            if job is None:
+                self.jobs.put(None)
+                break
+            batch.append(job)
+        return batch
+
+    def _run(self) -> None:
+        while True:
+            first = self.jobs.get()
+            if first is None:
+                return
+            batch = self._collect(first)
+            self.batches.append(len(batch))
+            try:
+                answers = self.predictor.forward([j.inputs for j in batch])
+            except Exception as exc:  # answered as an error to every request of the batch
+                for j in batch:
+                    j.future.set_exception(exc)
+                continue
+            for j, a in zip(batch, answers, strict=True):
+                j.future.set_result(a)

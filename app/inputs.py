@@ -1,0 +1,128 @@
+"""Reading a request's inputs: JSON (base64 images) or multipart (file parts
+``<view>_<h>``), checked field by field; decoding happens later, in a worker thread."""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import math
+from dataclasses import dataclass
+
+from fastapi import HTTPException, Request
+from pydantic import ValidationError
+
+from app.schemas import PredictRequest
+from datamodules.constants import NUM_COMMANDS
+from datamodules.samples import decode_image
+
+EGO_FIELDS = ("speed", "accel", "yaw_rate")
+FORM_FIELDS = (*EGO_FIELDS, "command", "target_x", "target_y")
+
+
+@dataclass(frozen=True)
+class RawInputs:
+    """One request's inputs, images still encoded: ``blobs[view]`` oldest first."""
+
+    blobs: dict[str, list[bytes]]
+    ego: list[float]
+    command: int
+    target_point: list[float]
+
+
+def unprocessable(field: str, message: str) -> HTTPException:
+    return HTTPException(status_code=422, detail=[{"loc": ["body", field], "msg": message}])
+
+
+def _finite(value, field: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise unprocessable(field, f"expected a number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise unprocessable(field, "numbers must be finite")
+    return v
+
+
+def _command(value) -> int:
+    try:
+        cmd = int(str(value))
+    except ValueError:
+        raise unprocessable(
+            "command", f"expected a RoadOption 1..{NUM_COMMANDS}, got {value!r}"
+        ) from None
+    if not 1 <= cmd <= NUM_COMMANDS:
+        raise unprocessable(
+            "command", f"unknown command {cmd}: expected a RoadOption 1..{NUM_COMMANDS}"
+        )
+    return cmd
+
+
+async def read_inputs(request: Request) -> RawInputs:
+    kind = request.headers.get("content-type", "")
+    if kind.startswith("multipart/form-data"):
+        return await _multipart(request)
+    if kind.startswith("application/json"):
+        return _json(await request.body())
+    raise HTTPException(status_code=415, detail="send application/json or multipart/form-data")
+
+
+async def _multipart(request: Request) -> RawInputs:
+    try:
+        form = await request.form(max_files=64, max_fields=64)
+    except Exception as exc:  # malformed multipart bodies raise parser-specific errors
+        raise unprocessable(
+            "body", f"malformed multipart body ({exc.__class__.__name__})"
+        ) from None
+    parts: dict[str, list[tuple[int, bytes]]] = {}
+    for key, value in form.multi_items():
+        if hasattr(value, "read"):
+            view, _, h = key.rpartition("_")
+            if not view or not h.isdigit():
+                raise unprocessable(key, "image parts are named <view>_<h>, e.g. front_0")
+            parts.setdefault(view, []).append((int(h), await value.read()))
+    for name in FORM_FIELDS:
+        if name not in form:
+            raise unprocessable(name, "field required")
+        if hasattr(form[name], "read"):
+            raise unprocessable(name, "expected a form field, got a file")
+    return RawInputs(
+        {v: [b for _, b in sorted(p)] for v, p in parts.items()},
+        [_finite(form[f], f) for f in EGO_FIELDS],
+        _command(form["command"]),
+        [_finite(form["target_x"], "target_x"), _finite(form["target_y"], "target_y")],
+    )
+
+
+def _json(body: bytes) -> RawInputs:
+    try:
+        req = PredictRequest.model_validate_json(body)
+    except ValidationError as exc:
+        detail = [{"loc": ["body", *map(str, e["loc"])], "msg": e["msg"]} for e in exc.errors()]
+        raise HTTPException(status_code=422, detail=detail) from None
+    blobs = {}
+    for view, items in req.images.items():
+        try:
+            blobs[view] = [base64.b64decode(s, validate=True) for s in items]
+        except (binascii.Error, ValueError):
+            raise unprocessable(f"images.{view}", "not valid base64") from None
+    ego = [req.ego.speed, req.ego.accel, req.ego.yaw_rate]
+    return RawInputs(blobs, ego, req.command, list(req.target_point))
+
+
+def decode_frames(raw: RawInputs, views: tuple[str, ...], history: int) -> list[list]:
+    """The images ``[history][view]`` a model's contract asks for, decoded (PIL)."""
+    missing = [v for v in views if v not in raw.blobs]
+    extra = [v for v in raw.blobs if v not in views]
+    if missing or extra:
+        raise unprocessable(
+            "images", f"expected views {list(views)}; missing {missing}, unexpected {extra}"
+        )
+    for v in views:
+        if len(raw.blobs[v]) != history:
+            raise unprocessable(
+                f"images.{v}", f"expected {history} images (oldest first), got {len(raw.blobs[v])}"
+            )
+    return [
+        [decode_image(raw.blobs[v][h], field=f"images.{v}[{h}]") for v in views]
+        for h in range(history)
+    ]

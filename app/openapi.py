@@ -1,0 +1,147 @@
+"""The service's OpenAPI 3.0 document: every body a schema in ``components/schemas``, the
+multipart form field by field, a valid example request, every status code an endpoint
+answers with its body schema.
+
+FastAPI writes pydantic's JSON Schema (2020-12) into the document; the bundled Swagger UI
+and OpenAPI 3.0 validators need 3.0 schemas, so nullable unions, ``const`` and numeric
+exclusive bounds are rewritten in 3.0's terms.
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+
+from fastapi.openapi.utils import get_openapi
+
+from app.schemas import ERRORS, MessageErrorBody, PredictRequest, ValidationErrorBody
+from datamodules.constants import NUM_COMMANDS
+
+OPENAPI_VERSION = "3.0.3"
+REF = "#/components/schemas/{model}"
+INFERENCE = ("/predict", "/compare")
+# The error codes each path can answer (beyond 200).
+ERROR_CODES = {
+    "/predict": (401, 404, 413, 415, 422),
+    "/compare": (401, 404, 413, 415, 422),
+    "/samples": (404, 422),
+    "/samples/{sample_id}": (404, 422),
+}
+
+
+def example_image(width: int = 32, height: int = 24) -> str:
+    """A small grey JPEG, base64: any size passes the input builder."""
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.new("RGB", (width, height), (120, 120, 120)).save(buf, format="JPEG")
+    return base64.b64encode(buf.getvalue()).decode()
+
+
+def example_request(views: tuple[str, ...], history: int) -> dict:
+    image = example_image()
+    return {
+        "images": {v: [image] * history for v in views},
+        "ego": {"speed": 5.0, "accel": 0.0, "yaw_rate": 0.0},
+        "command": 4,
+        "target_point": [20.0, 0.0],
+    }
+
+
+def multipart_schema(views: tuple[str, ...], history: int) -> dict:
+    props = {
+        f"{v}_{h}": {
+            "type": "string",
+            "format": "binary",
+            "description": f"{v} view, history frame {h} (0 = oldest): JPEG or PNG of any size",
+        }
+        for v in views
+        for h in range(history)
+    }
+    props |= {
+        "speed": {"type": "number", "description": "m/s"},
+        "accel": {"type": "number", "description": "longitudinal acceleration, m/s²"},
+        "yaw_rate": {"type": "number", "description": "rad/s, counter-clockwise positive"},
+        "command": {
+            "type": "integer",
+            "minimum": 1,
+            "maximum": NUM_COMMANDS,
+            "description": "RoadOption",
+        },
+        "target_x": {"type": "number", "description": "route target x, ego frame, m"},
+        "target_y": {"type": "number", "description": "route target y, ego frame, m"},
+    }
+    return {"type": "object", "properties": props, "required": list(props)}
+
+
+def to_openapi30(node):
+    """Rewrite a JSON Schema (2020-12, as pydantic writes it) in OpenAPI 3.0's dialect."""
+    if isinstance(node, list):
+        return [to_openapi30(n) for n in node]
+    if not isinstance(node, dict):
+        return node
+    node = {k: to_openapi30(v) for k, v in node.items()}
+    for key in ("anyOf", "oneOf"):
+        options = node.get(key)
+        if options and any(o == {"type": "null"} for o in options):
+            rest = [o for o in options if o != {"type": "null"}]
+            node.pop(key)
+            node = {**(rest[0] if len(rest) == 1 else {key: rest}), **node, "nullable": True}
+    if "const" in node:
+        node["enum"] = [node.pop("const")]
+    for bound, flag in (("exclusiveMinimum", "minimum"), ("exclusiveMaximum", "maximum")):
+        if isinstance(node.get(bound), int | float) and not isinstance(node[bound], bool):
+            node[flag] = node.pop(bound)
+            node[bound] = True
+    if "examples" in node and isinstance(node["examples"], list):
+        node["example"] = node.pop("examples")[0]
+    return node
+
+
+def _component(comps: dict, model) -> dict:
+    schema = model.model_json_schema(ref_template=REF)
+    comps.update(schema.pop("$defs", {}))
+    comps[model.__name__] = schema
+    return {"$ref": REF.format(model=model.__name__)}
+
+
+def document(app, models) -> dict:
+    if app.openapi_schema:
+        return app.openapi_schema
+    spec = get_openapi(
+        title=app.title,
+        version=app.version,
+        description=app.description,
+        routes=app.routes,
+        openapi_version=OPENAPI_VERSION,
+    )
+    comps = spec.setdefault("components", {}).setdefault("schemas", {})
+    request_ref = _component(comps, PredictRequest)
+    error_refs = {m: _component(comps, m) for m in (ValidationErrorBody, MessageErrorBody)}
+    first = models.workers[models.default].predictor
+    body = {
+        "required": True,
+        "content": {
+            "application/json": {
+                "schema": request_ref,
+                "example": example_request(first.views, first.history),
+            },
+            "multipart/form-data": {"schema": multipart_schema(first.views, first.history)},
+        },
+    }
+    for path, item in spec["paths"].items():
+        for op in item.values():
+            responses = op.setdefault("responses", {})
+            if path in INFERENCE:
+                op["requestBody"] = body
+            for code in ERROR_CODES.get(path, ()):
+                model, text = ERRORS[code]
+                responses[str(code)] = {
+                    "description": text,
+                    "content": {"application/json": {"schema": error_refs[model]}},
+                }
+    # FastAPI's own validation-error schemas are replaced by the service's.
+    for name in ("HTTPValidationError", "ValidationError"):
+        comps.pop(name, None)
+    app.openapi_schema = to_openapi30(spec)
+    return app.openapi_schema

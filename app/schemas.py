@@ -1,0 +1,133 @@
+"""The API's request and response bodies, declared once; the OpenAPI document is built
+from them (``components/schemas``), so clients and validators see every field."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from datamodules.constants import NUM_COMMANDS
+
+
+class Ego(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    speed: float = Field(description="m/s")
+    accel: float = Field(description="longitudinal acceleration, m/s²")
+    yaw_rate: float = Field(description="rad/s, counter-clockwise positive")
+
+
+class PredictRequest(BaseModel):
+    """JSON form of the inputs; images are base64 JPEG/PNG, oldest history frame first."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    images: dict[str, list[str]] = Field(
+        description="view name -> base64 JPEG or PNG images of any size, oldest first"
+    )
+    ego: Ego
+    command: Annotated[
+        int,
+        Field(
+            ge=1,
+            le=NUM_COMMANDS,
+            description="RoadOption: 1 LEFT, 2 RIGHT, 3 STRAIGHT, 4 LANEFOLLOW, 5/6 lane changes",
+        ),
+    ]
+    target_point: Annotated[
+        list[float],
+        Field(min_length=2, max_length=2, description="[x, y] route target, ego frame, m"),
+    ]
+
+
+class Slot(BaseModel):
+    centre: list[float] = Field(description="[x, y] ego frame, m")
+    class_: str = Field(alias="class", description="vehicle, pedestrian or cyclist")
+    objectness: float
+
+    model_config = ConfigDict(populate_by_name=True)
+
+
+class SelectedActor(BaseModel):
+    slot: int = Field(description="index into slots")
+    score: float = Field(description="the selector's score")
+    future: list[list[float]] = Field(description="T_a predicted positions [x, y], 0.5 s apart")
+
+
+class PredictResponse(BaseModel):
+    waypoints: list[list[float]] = Field(
+        description="T = 6 positions [x, y], ego frame, 0.5 s apart"
+    )
+    model: str = Field(description="the model interface")
+    config_id: str = Field(description="the ladder row")
+    slots: list[Slot] | None = Field(default=None, description="student-interface models only")
+    selected: list[SelectedActor] | None = Field(
+        default=None, description="the model's own top-K slots (student-interface models only)"
+    )
+
+
+class CompareResponse(BaseModel):
+    predictions: dict[str, PredictResponse] = Field(description="config id -> its answer")
+
+
+class InputContract(BaseModel):
+    views: list[str]
+    history: int
+    history_stride_frames: int
+    image_size: list[int] = Field(description="[width, height] each view is resized to")
+    commands: dict[str, int]
+
+
+class OutputContract(BaseModel):
+    waypoints: int
+    waypoint_spacing_s: float
+    frame: str
+
+
+class ModelInfo(BaseModel):
+    config_id: str
+    interface: str
+    checkpoint: str
+    inputs: InputContract
+    outputs: OutputContract
+    provenance: dict
+
+
+class ModelsResponse(BaseModel):
+    models: list[ModelInfo]
+
+
+class Health(BaseModel):
+    status: str
+    models: list[str]
+    queued: dict[str, int] = Field(description="requests waiting for each model's forward")
+
+
+class ErrorItem(BaseModel):
+    loc: list[str | int] = Field(description="where the problem is, e.g. ['body', 'images.front']")
+    msg: str
+
+
+class ValidationErrorBody(BaseModel):
+    detail: list[ErrorItem]
+
+
+class MessageErrorBody(BaseModel):
+    detail: str
+
+
+class TestSample(BaseModel):
+    sample_id: str
+    fde: float | None = None
+
+
+class TestSamples(BaseModel):
+    samples: list[TestSample]
+
+
+ERRORS = {
+    401: (MessageErrorBody, "missing or wrong bearer token (when RU_SIDECAR_API_TOKEN is set)"),
+    404: (MessageErrorBody, "unknown model or sample"),
+    413: (MessageErrorBody, "request body over --max-body-mb"),
+    415: (MessageErrorBody, "neither application/json nor multipart/form-data"),
+    422: (ValidationErrorBody, "an input that cannot be built; loc names the field"),
+}

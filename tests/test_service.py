@@ -1,0 +1,298 @@
+"""The service under load and at its seams: a valid, complete OpenAPI document checked by
+schemathesis with every check, micro-batched answers equal to single ones, an event loop
+that stays free while a forward runs, several models and their comparison, and a fuzz of
+mutated valid requests."""
+
+from __future__ import annotations
+
+import base64
+import copy
+import json
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import pytest
+from fastapi.testclient import TestClient
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from app.schemas import PredictRequest
+from app.service import create_app
+from tests.test_app import _jpeg, _multipart, _payload
+
+
+@pytest.fixture(scope="module")
+def two_models(ladder):
+    _, out, rc = ladder
+    assert rc == 0
+    runs = out / "runs"
+    return [runs / c / "seed0" / "checkpoints" / "best.ckpt" for c in ("ru_sidecar", "plain_wp")]
+
+
+@pytest.fixture(scope="module")
+def app(two_models):
+    return create_app(two_models)
+
+
+@pytest.fixture(scope="module")
+def client(app):
+    return TestClient(app)
+
+
+def test_the_openapi_document_is_valid_and_complete(client):
+    from openapi_spec_validator import validate
+
+    spec = client.get("/openapi.json").json()
+    validate(spec)
+    assert spec["openapi"] == "3.0.3"
+    text = json.dumps(spec["paths"])
+    assert "$defs" not in text and "#/components/schemas/PredictRequest" in text
+    schemas = spec["components"]["schemas"]
+    assert {"PredictRequest", "Ego", "PredictResponse", "Slot", "SelectedActor"} <= set(schemas)
+    for path in ("/predict", "/compare"):
+        op = spec["paths"][path]["post"]
+        assert {"200", "401", "404", "413", "415", "422"} <= set(op["responses"])
+        form = op["requestBody"]["content"]["multipart/form-data"]["schema"]["properties"]
+        assert {"front_0", "rear_1", "speed", "command", "target_y"} <= set(form)
+    example = spec["paths"]["/predict"]["post"]["requestBody"]["content"]["application/json"][
+        "example"
+    ]
+    PredictRequest.model_validate(example)
+    assert client.post("/predict", json=example).status_code == 200
+
+
+def test_schemathesis_finds_no_server_error_or_schema_violation(app):
+    import schemathesis
+    from hypothesis import Phase
+
+    schema = schemathesis.openapi.from_asgi("/openapi.json", app)
+    failures, calls = [], []
+    for result in schema.get_all_operations():
+        operation = result.ok()
+
+        @settings(
+            max_examples=12,
+            deadline=None,
+            phases=[Phase.explicit, Phase.generate],
+            suppress_health_check=list(HealthCheck),
+        )
+        @given(case=operation.as_strategy())
+        def check(case):
+            calls.append(case.operation.label)
+            try:
+                case.call_and_validate(excluded_checks=_semantic())
+            except Exception as exc:
+                failures.append(f"{case.operation.label}: {exc}"[:600])
+
+        check()
+    assert not failures, "\n".join(failures[:5])
+    assert {"POST /predict", "POST /compare", "GET /models", "GET /healthz"} <= set(calls)
+    assert len(calls) >= 40
+
+
+def _semantic():
+    """Schema-valid bodies whose base64 strings are not images are refused by design (422):
+    the check that expects every schema-valid body to be accepted cannot hold for them."""
+    from schemathesis.specs.openapi.checks import positive_data_acceptance
+
+    return [positive_data_acceptance]
+
+
+def _numbers(obj) -> list[float]:
+    if isinstance(obj, dict):
+        return [x for k in sorted(obj) for x in _numbers(obj[k])]
+    if isinstance(obj, list):
+        return [x for v in obj for x in _numbers(v)]
+    return [obj] if isinstance(obj, float) else []
+
+
+def _same(a: dict, b: dict) -> bool:
+    """Equal answers: same structure and strings, every number within float rounding (a
+    batched matrix product sums in another order than a single row's)."""
+    if json.dumps(_skeleton(a)) != json.dumps(_skeleton(b)):
+        return False
+    return all(abs(x - y) <= 1e-5 for x, y in zip(_numbers(a), _numbers(b), strict=True))
+
+
+def _skeleton(obj):
+    if isinstance(obj, dict):
+        return {k: _skeleton(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_skeleton(v) for v in obj]
+    return 0.0 if isinstance(obj, float) else obj
+
+
+def test_batched_answers_equal_single_answers(app, client):
+    worker = app.state.models.workers["ru_sidecar"]
+    payloads = [_payload() for _ in range(8)]
+    for i, p in enumerate(payloads):
+        p["ego"]["speed"] = 2.0 + i
+        p["target_point"] = [10.0 + 3 * i, (-1) ** i * 2.0]
+    singles = [client.post("/predict", json=p).json() for p in payloads]
+    before = len(worker.batches)
+    with ThreadPoolExecutor(8) as pool:
+        for _ in range(5):  # until at least one forward took several requests at once
+            together = list(pool.map(lambda p: client.post("/predict", json=p).json(), payloads))
+            assert all(_same(a, b) for a, b in zip(together, singles, strict=True))
+            if max(worker.batches[before:], default=1) > 1:
+                break
+    assert max(worker.batches[before:]) > 1
+
+
+def test_health_answers_while_a_forward_runs(two_models):
+    import socket
+
+    import httpx
+    import uvicorn
+
+    app = create_app(two_models[:1])
+    predictor = app.state.models.workers["ru_sidecar"].predictor
+    real = predictor.forward
+
+    def slow(inputs):
+        time.sleep(1.5)
+        return real(inputs)
+
+    predictor.forward = slow
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    while not server.started:
+        time.sleep(0.05)
+    try:
+        url = f"http://127.0.0.1:{port}"
+        slow_call = threading.Thread(
+            target=lambda: httpx.post(f"{url}/predict", json=_payload(), timeout=30)
+        )
+        slow_call.start()
+        time.sleep(0.4)  # the forward is running now
+        t0 = time.perf_counter()
+        health = httpx.get(f"{url}/healthz", timeout=5)
+        assert health.status_code == 200 and time.perf_counter() - t0 < 0.5
+        slow_call.join()
+    finally:
+        server.should_exit = True
+        thread.join(timeout=10)
+
+
+def test_several_models_and_their_comparison(client):
+    models = client.get("/models").json()["models"]
+    assert [m["config_id"] for m in models] == ["ru_sidecar", "plain_wp"]
+    a = client.post("/predict", json=_payload()).json()
+    b = client.post("/predict?model=plain_wp", json=_payload()).json()
+    assert a["config_id"] == "ru_sidecar" and b["config_id"] == "plain_wp" and "slots" not in b
+    r = client.post("/predict?model=nope", json=_payload())
+    assert r.status_code == 404 and "plain_wp" in r.json()["detail"]
+    both = client.post("/compare", json=_payload()).json()["predictions"]
+    assert both["ru_sidecar"]["waypoints"] == a["waypoints"]
+    assert both["plain_wp"]["waypoints"] == b["waypoints"]
+    files, data = _multipart()
+    one = client.post("/compare?models=plain_wp", files=files, data=data).json()["predictions"]
+    assert list(one) == ["plain_wp"] and one["plain_wp"]["waypoints"] == b["waypoints"]
+
+
+def test_test_samples_of_a_model_are_valid_requests(client):
+    samples = client.get("/samples?n=3").json()["samples"]
+    assert len(samples) == 3
+    r = client.get(f"/samples/{samples[0]['sample_id']}")
+    assert r.status_code == 200
+    target = json.loads(r.headers["x-target-waypoints"])
+    assert len(target) == 6
+    assert client.post("/predict", json=r.json()).status_code == 200
+    assert client.get("/samples/routes_x/0001").status_code == 404
+
+
+MUTATIONS = st.sampled_from(
+    [
+        ("image", "garbage"),
+        ("image", "not-base64"),
+        ("image", "png"),
+        ("image", "tiny"),
+        ("count", 0),
+        ("count", 1),
+        ("count", 3),
+        ("number", float("nan")),
+        ("number", float("inf")),
+        ("number", 1e308),
+        ("number", "fast"),
+        ("number", None),
+        ("command", 0),
+        ("command", 7),
+        ("command", -1),
+        ("command", 2.5),
+        ("command", "LEFT"),
+        ("missing", None),
+        ("view", "top"),
+    ]
+)
+
+
+def _mutate(payload: dict, mutation, where: int) -> dict:
+    """``payload`` with one field broken (a no-op where an earlier mutation removed it)."""
+    p = copy.deepcopy(payload)
+    kind, value = mutation
+    view = ("front", "left", "right", "rear")[where % 4]
+    images = p.get("images", {})
+    if (kind in ("image", "count", "view") and not images.get(view)) or (
+        kind == "number" and "ego" not in p
+    ):
+        return p
+    if kind == "image":
+        blob = {
+            "garbage": base64.b64encode(b"\xff\xd8 not a jpeg").decode(),
+            "not-base64": "@@@",
+            "png": base64.b64encode(_png()).decode(),
+            "tiny": base64.b64encode(_jpeg(where, (1, 1))).decode(),
+        }[value]
+        p["images"][view][where % len(p["images"][view])] = blob
+    elif kind == "count":
+        p["images"][view] = (p["images"][view] * 3)[:value]
+    elif kind == "number":
+        field = ("speed", "accel", "yaw_rate")[where % 3]
+        p["ego"][field] = value
+    elif kind == "command":
+        p["command"] = value
+    elif kind == "missing":
+        p.pop(("ego", "command", "target_point", "images")[where % 4], None)
+    else:
+        p["images"][value] = p["images"].pop(view)
+    return p
+
+
+def _png() -> bytes:
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.new("RGB", (20, 10), (1, 2, 3)).save(buf, format="PNG")
+    return buf.getvalue()
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=list(HealthCheck))
+@given(mutations=st.lists(MUTATIONS, min_size=1, max_size=3), where=st.integers(0, 7))
+def test_mutated_requests_never_fail_the_server(client, mutations, where):
+    p = _payload()
+    for m in mutations:
+        p = _mutate(p, m, where)
+    text = json.dumps(p, allow_nan=True)
+    r = client.post("/predict", content=text, headers={"content-type": "application/json"})
+    assert r.status_code in (200, 422), r.text
+    if r.status_code == 422:
+        assert r.json()["detail"][0]["loc"][0] == "body"
+    files, data = _multipart()
+    kind, value = mutations[0]
+    if kind == "number":
+        data[("speed", "accel", "yaw_rate")[where % 3]] = str(value)
+    elif kind == "command":
+        data["command"] = str(value)
+    elif kind == "image":
+        files[where] = (files[where][0], ("x.jpg", b"\xff\xd8 broken", "image/jpeg"))
+    elif kind == "count":
+        files = files[: max(1, len(files) - 1 - where)]  # none at all is not multipart
+    r = client.post("/predict", files=files, data=data)
+    assert r.status_code in (200, 422), r.text
