@@ -1,5 +1,5 @@
 """``python -m app --checkpoint A.ckpt [--checkpoint B.ckpt | --checkpoint LADDER_DIR] [--reports DIR]
-[--host 127.0.0.1] [--port 8000] [--max-batch 8] [--max-wait-ms 5]``."""
+[--host 127.0.0.1] [--port 8000] [--max-batch 8] [--max-wait-ms 5] [--torch-threads 1]``."""
 
 from __future__ import annotations
 
@@ -28,7 +28,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--host", default="127.0.0.1")
     p.add_argument("--port", type=int, default=8000)
     p.add_argument("--max-body-mb", type=float, default=32.0, help="larger request bodies get 413")
-    p.add_argument("--workers-threads", type=int, default=None, help="torch intra-op threads")
+    p.add_argument(
+        "--torch-threads", type=int, default=1, help="intra-op threads of each model's worker"
+    )
     p.add_argument("--max-batch", type=int, default=8, help="requests per batched forward")
     p.add_argument(
         "--max-wait-ms",
@@ -37,19 +39,16 @@ def main(argv: list[str] | None = None) -> int:
         help="how long a forward waits for requests still being decoded",
     )
     args = p.parse_args(argv)
-    import torch
     import uvicorn
 
+    from app.inference import Batching
     from app.service import create_app
 
-    if args.workers_threads:
-        torch.set_num_threads(args.workers_threads)
     app = create_app(
         args.checkpoint,
         args.reports,
         int(args.max_body_mb * 1024 * 1024),
-        args.max_batch,
-        args.max_wait_ms,
+        Batching(args.max_batch, args.max_wait_ms, args.torch_threads),
     )
     uvicorn.run(app, host=args.host, port=args.port, log_level="info")
     return 0

@@ -6,6 +6,11 @@ hand them to the model's :class:`BatchWorker`. The worker takes whatever is queu
 ``max_batch``; while more requests are being decoded it waits up to ``max_wait_ms`` for
 them, otherwise it runs at once (a lone request never waits). One batched forward, then
 each request gets its own rows.
+
+The worker runs torch with ``torch_threads`` intra-op threads (default 1): on two cores an
+OpenMP team driven from a thread other than the main one costs more than it gains —
+measured forwards of the ``cpu`` preset's ``ru_sidecar`` in the worker thread: 10 ms with
+one thread against 36 ms with two at batch 1, 67 against 78 ms at batch 8.
 """
 
 from __future__ import annotations
@@ -115,14 +120,26 @@ class _Job:
     future: Future = field(default_factory=Future)
 
 
+@dataclass(frozen=True)
+class Batching:
+    """How each model's worker batches: see the module docstring."""
+
+    max_batch: int = 8
+    max_wait_ms: float = 5.0
+    torch_threads: int = 1
+
+    def __post_init__(self) -> None:
+        if self.max_batch < 1 or self.max_wait_ms < 0 or self.torch_threads < 1:
+            raise ConfigError("--max-batch and --torch-threads must be >= 1 and --max-wait-ms >= 0")
+
+
 class BatchWorker:
     """The one thread that runs a model: micro-batches of queued requests."""
 
-    def __init__(self, predictor: Predictor, max_batch: int = 8, max_wait_ms: float = 5.0):
-        if max_batch < 1 or max_wait_ms < 0:
-            raise ConfigError("--max-batch must be >= 1 and --max-wait-ms >= 0")
+    def __init__(self, predictor: Predictor, batching: Batching = Batching()):
         self.predictor = predictor
-        self.max_batch, self.max_wait = max_batch, max_wait_ms / 1000.0
+        self.batching = batching
+        self.max_batch, self.max_wait = batching.max_batch, batching.max_wait_ms / 1000.0
         self.jobs: queue.Queue[_Job | None] = queue.Queue()
         self._preparing = 0  # requests being decoded for this model
         self._lock = threading.Lock()
@@ -141,8 +158,12 @@ class BatchWorker:
         return self.jobs.qsize()
 
     def submit(self, inputs: dict[str, torch.Tensor]) -> Future:
+        """Queue a request that was announced with ``preparing(+1)``; in one step with
+        ending its preparation, so the worker never waits for a request already queued."""
         job = _Job(inputs)
-        self.jobs.put(job)
+        with self._lock:
+            self._preparing -= 1
+            self.jobs.put(job)
         return job.future
 
     def close(self) -> None:
@@ -172,6 +193,7 @@ class BatchWorker:
         return batch
 
     def _run(self) -> None:
+        torch.set_num_threads(self.batching.torch_threads)
         while True:
             first = self.jobs.get()
             if first is None:

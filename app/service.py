@@ -23,7 +23,7 @@ from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import FileResponse, JSONResponse, RedirectResponse
 from fastapi.staticfiles import StaticFiles
 
-from app.inference import BatchWorker, Predictor
+from app.inference import Batching, BatchWorker, Predictor
 from app.inputs import RawInputs, decode_frames, read_inputs
 from app.openapi import document
 from app.samples import TestSampleSource
@@ -107,13 +107,13 @@ def checkpoints_in(paths: list[Path | str]) -> list[Path]:
 class Models:
     """The served predictors, each with its inference worker, by config id."""
 
-    def __init__(self, checkpoints: list[Path], max_batch: int, max_wait_ms: float):
+    def __init__(self, checkpoints: list[Path], batching: Batching):
         self.workers: dict[str, BatchWorker] = {}
         for ckpt in checkpoints:
             predictor = Predictor(ckpt)
             if predictor.name in self.workers:
                 continue  # several seeds of one row: the first is served
-            self.workers[predictor.name] = BatchWorker(predictor, max_batch, max_wait_ms)
+            self.workers[predictor.name] = BatchWorker(predictor, batching)
         if not self.workers:
             raise ConfigError("no checkpoint to serve: pass --checkpoint")
         self.default = next(iter(self.workers))
@@ -136,10 +136,10 @@ class Models:
                     decode_frames(raw, p.views, p.history), raw.ego, raw.command, raw.target_point
                 )
             )
-            future = worker.submit(inputs)
-        finally:
+        except BaseException:
             worker.preparing(-1)
-        return await asyncio.wrap_future(future)
+            raise
+        return await asyncio.wrap_future(worker.submit(inputs))
 
     def close(self) -> None:
         for w in self.workers.values():
@@ -150,11 +150,10 @@ def create_app(
     checkpoints: Path | str | list[Path | str],
     reports: Path | str | None = None,
     max_body_bytes: int = DEFAULT_MAX_BODY,
-    max_batch: int = 8,
-    max_wait_ms: float = 5.0,
+    batching: Batching = Batching(),  # noqa: B008 - frozen dataclass default
 ) -> FastAPI:
     paths = checkpoints if isinstance(checkpoints, list | tuple) else [checkpoints]
-    models = Models(checkpoints_in(list(paths)), max_batch, max_wait_ms)
+    models = Models(checkpoints_in(list(paths)), batching)
     samples = TestSampleSource(models)
     app = FastAPI(
         title="RU-sidecar",

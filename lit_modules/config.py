@@ -7,7 +7,7 @@ module, so all student-interface rows have identical parameter counts.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 
 from datamodules.constants import N_SLOTS, T_A, H, K, T
 from datamodules.errors import UserError
@@ -117,13 +117,33 @@ class ModelConfig:
 
     @staticmethod
     def from_dict(d: dict) -> ModelConfig:
+        """The config a checkpoint or YAML stored; fields this version does not know are
+        refused by name (a checkpoint of another version of the code)."""
         d = dict(d)
         enc = dict(d.pop("encoder", {}))
         if "image_size" in enc:
             enc["image_size"] = tuple(enc["image_size"])
+        parts = {
+            "encoder": (EncoderConfig, enc),
+            "planner": (PlannerConfig, dict(d.pop("planner", {}))),
+            "losses": (LossWeights, dict(d.pop("losses", {}))),
+            "": (ModelConfig, d),
+        }
+        unknown = [
+            f"{part + '.' if part else ''}{k}"
+            for part, (cls, values) in parts.items()
+            for k in values
+            if k not in {f.name for f in fields(cls)}
+        ]
+        if unknown:
+            raise ConfigError(
+                f"unknown model config fields {unknown}: written by another version of the code",
+                "retrain with this version, or load it with the version that wrote it "
+                "(its git revision is in the checkpoint's provenance)",
+            )
         return ModelConfig(
             encoder=EncoderConfig(**enc),
-            planner=PlannerConfig(**d.pop("planner", {})),
-            losses=LossWeights(**d.pop("losses", {})),
+            planner=PlannerConfig(**parts["planner"][1]),
+            losses=LossWeights(**parts["losses"][1]),
             **d,
         )

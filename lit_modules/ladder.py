@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from datamodules.errors import command
+from datamodules.files import atomic_write_text
 from lit_modules.interfaces import get_interface
 from lit_modules.presets import (
     ALL,
@@ -146,7 +147,7 @@ class Ladder:
             self.status[(cid, seed)] = f"failed (see {run / 'fit.log'})"
             return None
         info = {"best": str(best), "val_fde": _best_val_fde(run)}
-        done.write_text(json.dumps(info))
+        atomic_write_text(done, json.dumps(info))  # its existence marks the run done
         return info
 
     def _evaluate(self, cid: str, seed: int, ckpt: str | None) -> float | None:
@@ -205,7 +206,7 @@ class Ladder:
         cli = build_cli(self._fit_command(cid, seed))
         path = self.run_dir(cid, seed) / "resolved.yaml"
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(cli.parser.dump(cli.config, format="yaml", skip_none=False))
+        atomic_write_text(path, cli.parser.dump(cli.config, format="yaml", skip_none=False))
         return path
 
     def _export(self, teacher: dict) -> bool:

@@ -16,7 +16,7 @@ import numpy as np
 import yaml
 from jinja2 import Environment, FileSystemLoader, select_autoescape
 
-from datamodules.files import atomic_directory
+from datamodules.files import atomic_directory, atomic_write_text
 from lit_modules.interfaces import get_interface
 from lit_modules.presets import ALL
 from reports.analysis import BASELINE, CONTROL, PRIMARY, load_records, route_means
@@ -276,13 +276,13 @@ def write_index(out: Path) -> Path:
     experiments = []
     for d in sorted(p for p in out.iterdir() if p.is_dir() and (p / SUMMARY).exists()):
         experiments.append(json.loads((d / SUMMARY).read_text()))
-    (out / "style.css").write_text(
-        (resources.files("reports") / "templates" / "style.css").read_text()
+    atomic_write_text(
+        out / "style.css", (resources.files("reports") / "templates" / "style.css").read_text()
     )
     html = (
         _env()
         .get_template("index.html")
         .render(title="RU-sidecar reports", root="", crumb=None, experiments=experiments)
     )
-    (out / "index.html").write_text(html)
+    atomic_write_text(out / "index.html", html)
     return out / "index.html"

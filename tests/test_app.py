@@ -134,7 +134,8 @@ def test_predict_json_and_multipart_match_the_model(client, served):
     inputs = build_inputs(frames, [5.0, 0.2, 0.01], 4, [20.0, -1.0], (64, 48), 2)
     with torch.no_grad():
         direct = module({"inputs": {k: v[None] for k, v in inputs.items()}})["waypoints"][0]
-    assert body["waypoints"] == direct.tolist()
+    # The service's worker runs torch single-threaded: equal to float rounding.
+    np.testing.assert_allclose(body["waypoints"], direct.numpy(), atol=1e-5)
 
 
 def test_images_of_any_size(client):
