@@ -65,47 +65,34 @@ LADDER_FIT = [
 ]
 
 
+def ladder_args(root, out, configs=LADDER_CONFIGS) -> list[str]:
+    """The small ladder's command line: ``configs`` x seeds 0 1, few steps each."""
+    return [
+        "--configs",
+        *configs,
+        "--seeds",
+        "0",
+        "1",
+        "--data",
+        str(root),
+        "--out",
+        str(out),
+        "--",
+        *LADDER_FIT,
+    ]
+
+
 def run_ladder(root, out) -> int:
     from lit_modules.ladder import main
 
-    return main(
-        [
-            "--configs",
-            *LADDER_CONFIGS,
-            "--seeds",
-            "0",
-            "1",
-            "--data",
-            str(root),
-            "--out",
-            str(out),
-            "--",
-            *LADDER_FIT,
-        ]
-    )
+    return main(ladder_args(root, out))
 
 
 @pytest.fixture(scope="session")
 def ladder(tmp_path_factory):
     """A small ladder run (4 configs x 2 seeds, 3 steps each) on a hand-made dataset."""
-    from lit_modules.ladder import main
     from tests.lmdrive_fixture import labelled_dataset
 
     root = labelled_dataset(tmp_path_factory.mktemp("ladderdata"), n=10)
     out = tmp_path_factory.mktemp("ladder")
-    rc = main(
-        [
-            "--configs",
-            *LADDER_CONFIGS,
-            "--seeds",
-            "0",
-            "1",
-            "--data",
-            str(root),
-            "--out",
-            str(out),
-            "--",
-            *LADDER_FIT,
-        ]
-    )
-    return root, out, rc
+    return root, out, run_ladder(root, out)

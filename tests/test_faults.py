@@ -24,7 +24,7 @@ from datamodules.errors import DataError
 from datamodules.sidecar.build import build_labels
 from datamodules.sidecar.generator import LABEL_DIR, label_dir
 from lit_modules.records import EVALUATION_LOG
-from tests.conftest import LADDER_FIT
+from tests.conftest import ladder_args
 from tests.lmdrive_fixture import labelled_dataset
 
 REPO = Path(__file__).resolve().parent.parent
@@ -104,18 +104,7 @@ def _ladder(root: Path, out: Path) -> list[str]:
         sys.executable,
         "-m",
         "lit_modules.ladder",
-        "--configs",
-        "plain_wp",
-        "ru_sidecar",
-        "--seeds",
-        "0",
-        "1",
-        "--data",
-        str(root),
-        "--out",
-        str(out),
-        "--",
-        *LADDER_FIT,
+        *ladder_args(root, out, ("plain_wp", "ru_sidecar")),
     ]
 
 
