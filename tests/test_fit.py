@@ -189,8 +189,9 @@ def test_teacher_export_feeds_teacher_aligned_training(dataset, tmp_path, capsys
 
 
 def test_a_fit_killed_mid_epoch_resumes_exactly(dataset, tmp_path):
-    """SIGKILL at a random step inside an epoch, resume from last.ckpt: the final weights
-    equal those of a fit that never stopped (same batches, order and random streams)."""
+    """Two fits with one seed log the same metrics; SIGKILL at a random step inside an
+    epoch, resume from last.ckpt: the final weights equal those of a fit that never stopped
+    (same batches, order and random streams)."""
     import json
     import random
     import subprocess
@@ -215,6 +216,11 @@ def test_a_fit_killed_mid_epoch_resumes_exactly(dataset, tmp_path):
 
     whole = fit_cmd(tmp_path / "whole")
     assert whole.returncode == 0, whole.stderr[-2000:]
+    # Same seed, same data: a second fit logs the same training and validation metrics.
+    again = fit_cmd(tmp_path / "again")
+    assert again.returncode == 0, again.stderr[-2000:]
+    logged = [(tmp_path / r / "metrics.csv").read_text() for r in ("whole", "again")]
+    assert logged[0] == logged[1] and "train/loss" in logged[0] and "val/fde" in logged[0]
     kill_at = random.Random().randint(4, 11)
     killer = {"class_path": "tests.kill_probe.KillAtStep", "init_args": {"step": kill_at}}
     killed = fit_cmd(tmp_path / "killed", "--trainer.callbacks+", json.dumps(killer))
