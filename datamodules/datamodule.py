@@ -28,6 +28,27 @@ from datamodules.teacher import TEACHER_MODES, read_teacher, teacher_targets
 log = logging.getLogger(__name__)
 
 
+def _check_arguments(teacher: str, teacher_file, views, history: int, interval: int) -> None:
+    """Refuse settings that cannot make a dataset, naming the setting."""
+    if teacher not in TEACHER_MODES:
+        raise DataError(
+            f"unknown teacher mode {teacher!r}", f"use one of {', '.join(TEACHER_MODES)}"
+        )
+    if teacher != "none" and not teacher_file:
+        raise DataError(
+            f"teacher mode {teacher!r} needs a teacher export",
+            "pass data.teacher_file (written by python -m lit_modules.export_teacher)",
+        )
+    unknown = [v for v in views if v not in VIEWS]
+    if unknown or not views:
+        raise DataError(f"unknown views {unknown}", f"choose among {', '.join(VIEWS)}")
+    if history < 1 or interval < 1:
+        raise DataError(
+            "history and sample_interval must be at least 1",
+            "fix data.history / data.sample_interval",
+        )
+
+
 class LMDriveDataModule(L.LightningDataModule):
     """Route-disjoint splits of labelled routes, batched per the DESIGN §5 contract.
 
@@ -98,23 +119,7 @@ class LMDriveDataModule(L.LightningDataModule):
         images: bool = True,
     ):
         super().__init__()
-        if teacher not in TEACHER_MODES:
-            raise DataError(
-                f"unknown teacher mode {teacher!r}", f"use one of {', '.join(TEACHER_MODES)}"
-            )
-        if teacher != "none" and not teacher_file:
-            raise DataError(
-                f"teacher mode {teacher!r} needs a teacher export",
-                "pass data.teacher_file (written by python -m lit_modules.export_teacher)",
-            )
-        unknown = [v for v in views if v not in VIEWS]
-        if unknown or not views:
-            raise DataError(f"unknown views {unknown}", f"choose among {', '.join(VIEWS)}")
-        if history < 1 or sample_interval < 1:
-            raise DataError(
-                "history and sample_interval must be at least 1",
-                "fix data.history / data.sample_interval",
-            )
+        _check_arguments(teacher, teacher_file, views, history, sample_interval)
         self.root = Path(root)
         self.labels_root = Path(labels_dir) if labels_dir else None
         self.split = SplitSpec(
