@@ -20,39 +20,17 @@ import threading
 import time
 from concurrent.futures import Future
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import torch
-import yaml
 
 from datamodules.constants import CLASSES, HISTORY_STRIDE, WAYPOINT_STEP_S
-from datamodules.lmdrive.conventions import VIEWS, RoadOption
-from datamodules.samples import build_inputs
-from lit_modules.checkpoint import load_module
+from datamodules.lmdrive.conventions import RoadOption
 from lit_modules.config import ConfigError
+from lit_modules.deployment import DeployedModel
 
 
-class Predictor:
+class Predictor(DeployedModel):
     """A deployable checkpoint, its input contract and a batched forward."""
-
-    def __init__(self, checkpoint: Path):
-        self.module, self.entry = load_module(checkpoint)
-        cfg = self.module.cfg
-        if not cfg.deployable:
-            raise ConfigError(
-                f"{checkpoint} holds {cfg.config_id!r} ({cfg.interface}), which is not deployable"
-            )
-        self.cfg = cfg
-        self.checkpoint = Path(checkpoint)
-        run = self.module.run_config
-        self.run_config = yaml.safe_load(run) if isinstance(run, str) else (run or {})
-        self.views = tuple(self.run_config.get("data", {}).get("views", VIEWS))
-        self.history = cfg.encoder.history
-        self.image_size = tuple(cfg.encoder.image_size)
-
-    @property
-    def name(self) -> str:
-        return self.cfg.config_id
 
     def describe(self) -> dict:
         return {
@@ -73,12 +51,6 @@ class Predictor:
             },
             "provenance": self.entry.get("provenance", {}),
         }
-
-    def build(self, frames, ego, command, target_point) -> dict[str, torch.Tensor]:
-        """The inputs group of one request (the training input builder)."""
-        return build_inputs(
-            frames, ego, command, target_point, self.image_size, self.history, self.views
-        )
 
     @torch.inference_mode()
     def forward(self, inputs: list[dict[str, torch.Tensor]]) -> list[dict]:

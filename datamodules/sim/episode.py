@@ -343,9 +343,10 @@ class EpisodeRunner:
         finally:
             libsumo.close()
 
-    def _run(self) -> Episode:
-        warmup_steps = round(self.spec.warmup_s / STEP_S)
-        for _ in range(warmup_steps):
+    def depart(self) -> list[str]:
+        """Warm the traffic up, choose the ego's route and insert the ego at rest; step until
+        it departs (then its surroundings are subscribed). The route's edges."""
+        for _ in range(round(self.spec.warmup_s / STEP_S)):
             libsumo.simulationStep()
         edges = self._choose_route()
         libsumo.route.add("ego_route", edges)
@@ -359,26 +360,29 @@ class EpisodeRunner:
             departPos=f"{depart_pos:.2f}",
             departSpeed="0",
         )
+        waited = 0
+        while True:
+            libsumo.simulationStep()
+            if EGO_ID in libsumo.simulation.getDepartedIDList():
+                libsumo.vehicle.subscribeContext(
+                    EGO_ID, libsumo.CMD_GET_VEHICLE_VARIABLE, RENDER_RADIUS_M, _SUB_VARS
+                )
+                libsumo.vehicle.subscribeContext(
+                    EGO_ID, libsumo.CMD_GET_PERSON_VARIABLE, RENDER_RADIUS_M, _PERSON_VARS
+                )
+                return edges
+            waited += 1
+            if waited * STEP_S > DEPART_TIMEOUT_S:
+                raise RouteDiscarded("ego never departed")
+
+    def _run(self) -> Episode:
+        edges = self.depart()
         frames: list[Frame] = []
         lane_trace: list[tuple[str, float]] = []
-        departed, arrived = False, False
-        waited = 0
+        arrived = False
         while len(frames) < self.spec.max_frames:
-            libsumo.simulationStep()
-            if not departed:
-                if EGO_ID in libsumo.simulation.getDepartedIDList():
-                    departed = True
-                    libsumo.vehicle.subscribeContext(
-                        EGO_ID, libsumo.CMD_GET_VEHICLE_VARIABLE, RENDER_RADIUS_M, _SUB_VARS
-                    )
-                    libsumo.vehicle.subscribeContext(
-                        EGO_ID, libsumo.CMD_GET_PERSON_VARIABLE, RENDER_RADIUS_M, _PERSON_VARS
-                    )
-                else:
-                    waited += 1
-                    if waited * STEP_S > DEPART_TIMEOUT_S:
-                        raise RouteDiscarded("ego never departed")
-                    continue
+            if frames:
+                libsumo.simulationStep()
             if EGO_ID in libsumo.simulation.getArrivedIDList():
                 arrived = True
                 break
@@ -387,7 +391,7 @@ class EpisodeRunner:
             for col in libsumo.simulation.getCollisions():
                 if EGO_ID in (col.collider, col.victim):
                     raise RouteDiscarded("ego collided")
-            frame = self._record()
+            frame = self.record()
             frames.append(frame)
             lane_trace.append((frame.lane_id, frame.lane_pos))
         if len(frames) < self.spec.min_frames:
@@ -406,7 +410,7 @@ class EpisodeRunner:
             arrived=arrived,
         )
 
-    def _record(self) -> Frame:
+    def record(self) -> Frame:
         t = libsumo.simulation.getTime()
         # Both context subscriptions report into one table; persons lack the vehicle variables.
         nearby = libsumo.vehicle.getContextSubscriptionResults(EGO_ID)

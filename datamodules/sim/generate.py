@@ -83,7 +83,9 @@ def _init_worker() -> None:
     os.environ.setdefault("LP_NUM_THREADS", "0")
 
 
-def _town_assets(name: str, resolution: tuple[int, int]):
+def town_assets(name: str, resolution: tuple[int, int]):
+    """A town's preset, network file, sumolib network and renderer, built once per process
+    (generation workers and closed-loop driving alike)."""
     from datamodules.sim.renderer import Renderer, create_context
     from datamodules.sim.scene import build_scene
 
@@ -129,7 +131,7 @@ def run_route(job: RouteJob) -> dict:
         meta = json.loads((done / "meta.json").read_text())
         return {**meta["stats"], "skipped": True, "discarded": {}, "timing": {}}
     weather = get_weather(weather_id)
-    town, net_file, network, renderer = _town_assets(town_name, preset.resolution)
+    town, net_file, network, renderer = town_assets(town_name, preset.resolution)
     discarded: Counter = Counter()
     timing = Counter()
     for attempt in range(preset.attempts):

@@ -51,7 +51,8 @@ def _gps(x: float, y: float) -> tuple[float, float]:
     return y, x
 
 
-def _world(x: float, y: float) -> tuple[float, float]:
+def world_xy(x: float, y: float) -> tuple[float, float]:
+    """SUMO (x east, y north) to CARLA world (x, -y)."""
     return x, -y
 
 
@@ -109,7 +110,7 @@ def frame_flags(frame: Frame, ahead: np.ndarray) -> FrameFlags:
 
 
 def _actor_row(a: Actor) -> dict:
-    wx, wy = _world(a.x, a.y)
+    wx, wy = world_xy(a.x, a.y)
     # CARLA's vehicle origin is at the bottom of the car, a walker's at its centre.
     z = a.height / 2.0 if a.kind == "pedestrian" else 0.0
     yaw_c = -a.yaw
@@ -123,10 +124,10 @@ def _actor_row(a: Actor) -> dict:
 
 
 def _light_row(h: LightHead, state: LightState) -> dict:
-    wx, wy = _world(h.x, h.y)
+    wx, wy = world_xy(h.x, h.y)
     yaw_c = -h.yaw
     c, s = math.cos(yaw_c), math.sin(yaw_c)
-    sx, sy = _world(h.stop_x, h.stop_y)
+    sx, sy = world_xy(h.stop_x, h.stop_y)
     dx, dy = sx - wx, sy - wy
     # LMDrive keeps the trigger volume in the light's local frame, under this spelling.
     return {
@@ -143,7 +144,7 @@ def _light_row(h: LightHead, state: LightState) -> dict:
 def measurements_json(frame: Frame, step, flags: FrameFlags, weather: Weather) -> dict:
     """LMDrive's ``measurements`` record of one frame."""
     ego = frame.ego
-    wx, wy = _world(ego.x, ego.y)
+    wx, wy = world_xy(ego.x, ego.y)
     gx, gy = _gps(ego.x, ego.y)
     yaw_c = -ego.yaw
     tx, ty = _gps(*step.target)

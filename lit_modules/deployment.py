@@ -1,0 +1,46 @@
+"""A deployable checkpoint and its input contract: what the service and closed-loop driving
+both need to feed a trained model (views, history, image size, the one input builder)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+import yaml
+
+from datamodules.lmdrive.conventions import VIEWS
+from datamodules.samples import build_inputs
+from lit_modules.checkpoint import load_module
+from lit_modules.config import ConfigError
+
+
+class DeployedModel:
+    """A deployable checkpoint in eval mode; non-deployable ones are refused."""
+
+    def __init__(self, checkpoint: Path | str):
+        self.module, self.entry = load_module(checkpoint)
+        self.module.eval()
+        cfg = self.module.cfg
+        if not cfg.deployable:
+            raise ConfigError(
+                f"{checkpoint} holds {cfg.config_id!r} ({cfg.interface}), which is not deployable",
+                "use a camera model's checkpoint (privileged rows read simulator state)",
+            )
+        self.cfg = cfg
+        self.checkpoint = Path(checkpoint)
+        run = self.module.run_config
+        self.run_config = yaml.safe_load(run) if isinstance(run, str) else (run or {})
+        self.views = tuple(self.run_config.get("data", {}).get("views", VIEWS))
+        self.history = cfg.encoder.history
+        self.image_size = tuple(cfg.encoder.image_size)
+        self.seed = int(self.run_config.get("seed_everything", 0))
+
+    @property
+    def name(self) -> str:
+        return self.cfg.config_id
+
+    def build(self, frames, ego, command, target_point) -> dict[str, torch.Tensor]:
+        """The inputs group of one sample (the training input builder)."""
+        return build_inputs(
+            frames, ego, command, target_point, self.image_size, self.history, self.views
+        )

@@ -1,0 +1,2 @@
+"""Closed-loop driving in the embedded simulator: a model's waypoints steer the ego through
+SUMO traffic on held-out routes, scored with CARLA-leaderboard-style infractions."""

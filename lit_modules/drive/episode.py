@@ -1,0 +1,353 @@
+"""One held-out route driven in closed loop.
+
+The route is re-created from its ``meta.json`` (town, weather, route seed and densities, and
+the dataset preset's lengths): the expert episode is first re-run as generation ran it,
+which gives the dense route plan and the logged expert's path, and checks that the
+simulator reproduces the recorded route. Then SUMO restarts with the same seed and traffic;
+the ego departs under SUMO for the frames the model's history needs (as every training
+sample starts), and from then on a policy drives: each 0.1 s step the four views are
+rendered at the ego pose, the policy predicts waypoints, the waypoint PID turns them into
+steer, throttle and brake, a kinematic bicycle model moves the ego, and SUMO places it with
+``moveToXY`` (``keepRoute=2``) so that every other road user reacts to it. Command and
+target point come from LMDrive's route planners, re-planned from the ego's actual position.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import libsumo
+import numpy as np
+from PIL import Image
+
+from datamodules.lmdrive.conventions import LightState, wrap_angle
+from datamodules.sim.episode import (
+    EGO_ID,
+    RED_WAIT_RADIUS_M,
+    STEP_S,
+    Actor,
+    Episode,
+    EpisodeRunner,
+    Frame,
+    TownNetwork,
+)
+from datamodules.sim.route_plan import ExpertPlanners
+from datamodules.sim.weather import Weather
+from lit_modules.drive.control import Control, EgoState, WaypointController, bicycle_step
+from lit_modules.drive.infractions import (
+    BLOCKED_PROGRESS_M,
+    BLOCKED_S,
+    COMPLETION_MARGIN_M,
+    LAYOUT_M,
+    OFF_ROAD_M,
+    ROUTE_DEVIATION_M,
+    Infraction,
+    box_corners,
+    boxes_overlap,
+    driving_score,
+    penalty,
+)
+
+PLAN_SEARCH_M = 40  # how far along the plan the ego's progress may jump in one step
+
+
+@dataclass
+class Observation:
+    """What a policy sees at one step (the deployable inputs, plus the step's index for
+    references that replay the log)."""
+
+    step: int
+    time_s: float
+    state: EgoState
+    command: int
+    target_point: np.ndarray  # ego frame, metres
+    views: list[Image.Image] | None  # the rig's views, when the policy uses images
+
+
+class Policy(Protocol):
+    name: str
+    needs_images: bool
+
+    def reset(self) -> None: ...
+
+    def waypoints(self, obs: Observation) -> np.ndarray:
+        """Future waypoints [T, 2] in the ego frame, 0.5 s apart."""
+        ...
+
+
+@dataclass
+class RouteResult:
+    route: str
+    ending: str
+    completion: float  # % of the logged expert's distance along the route
+    penalty: float
+    score: float
+    infractions: list[Infraction]
+    duration_s: float
+    distance_m: float
+    off_road_m: float
+    steps: int
+    path: np.ndarray = field(repr=False)  # [steps, 2] ego centres, SUMO frame
+
+
+def to_ego(points: np.ndarray, state: EgoState) -> np.ndarray:
+    """Points of the SUMO frame in the ego frame of ``state`` (x forward, y left)."""
+    d = np.asarray(points, dtype=np.float64) - np.array([state.x, state.y])
+    c, s = math.cos(state.yaw), math.sin(state.yaw)
+    return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], axis=-1)
+
+
+class LaneMap:
+    """Distance from a point to the edge of the nearest drivable lane (all segments at once)."""
+
+    def __init__(self, network: TownNetwork):
+        starts, ends, half = [], [], []
+        for edge in network.net.getEdges(withInternal=True):
+            for lane in edge.getLanes():
+                if not lane.allows("passenger"):
+                    continue
+                shape = network.lane_shapes[lane.getID()]
+                starts.append(shape[:-1])
+                ends.append(shape[1:])
+                half.append(np.full(len(shape) - 1, lane.getWidth() / 2.0))
+        self.a, self.b = np.concatenate(starts), np.concatenate(ends)
+        self.half = np.concatenate(half)
+        self.ab = self.b - self.a
+        self.len2 = np.maximum((self.ab**2).sum(1), 1e-9)
+
+    def outside(self, x: float, y: float) -> float:
+        """Metres beyond the edge of the nearest drivable lane (<= 0 on a lane)."""
+        p = np.array([x, y])
+        t = np.clip(((p - self.a) * self.ab).sum(1) / self.len2, 0.0, 1.0)
+        d = np.linalg.norm(self.a + t[:, None] * self.ab - p, axis=1)
+        return float((d - self.half).min())
+
+
+def tls_by_edge(network: TownNetwork) -> dict[str, str]:
+    """The traffic light that controls each signalised approach edge."""
+    out = {}
+    for tls in network.net.getTrafficLights():
+        for in_lane, _out, _index in tls.getConnections():
+            out[in_lane.getEdge().getID()] = tls.getID()
+    return out
+
+
+class InfractionMonitor:
+    """Collisions, red lights and leaving the road, step by step."""
+
+    def __init__(self, network: TownNetwork, lane_map: LaneMap):
+        self.network, self.lanes = network, lane_map
+        self.tls = tls_by_edge(network)
+        self.infractions: list[Infraction] = []
+        self.hit: set[str] = set()
+        self.off_road = False
+        self.in_layout = False
+
+    def check(self, frame: Frame, prev: Frame | None, ego: Actor) -> bool:
+        """Record this step's infractions; True while the ego is off the road."""
+        t = frame.time
+        ego_box = box_corners(ego.x, ego.y, ego.yaw, ego.length, ego.width)
+        for a in frame.actors:
+            if a.sumo_id in self.hit or (a.x - ego.x) ** 2 + (a.y - ego.y) ** 2 > 100.0:
+                continue
+            if boxes_overlap(ego_box, box_corners(a.x, a.y, a.yaw, a.length, a.width)):
+                self.hit.add(a.sumo_id)
+                self.infractions.append(Infraction(f"collision_{a.kind}", t, a.x, a.y, a.sumo_id))
+        if prev is not None and self._ran_red(prev, frame):
+            self.infractions.append(Infraction("red_light", t, ego.x, ego.y, prev.lane_id))
+        outside = self.lanes.outside(ego.x, ego.y)
+        layout = outside > LAYOUT_M
+        if layout and not self.in_layout:
+            self.infractions.append(Infraction("collision_layout", t, ego.x, ego.y))
+        self.in_layout = layout
+        self.off_road = outside > OFF_ROAD_M
+        return self.off_road
+
+    def _ran_red(self, prev: Frame, frame: Frame) -> bool:
+        """Entering a junction from a signalised approach whose light was red."""
+        if prev.lane_id.startswith(":") or not frame.lane_id.startswith(":"):
+            return False
+        edge = prev.lane_id.rsplit("_", 1)[0]
+        tls = self.tls.get(edge)
+        head = self.network.head_for(tls, edge) if tls else None
+        return head is not None and prev.light_states.get(head.uid) == LightState.RED
+
+
+@dataclass(frozen=True)
+class DriveLimits:
+    max_seconds: float | None = None  # default: twice the expert's time plus 20 s
+    warm_frames: int = 0  # frames SUMO drives before the policy (the model's history)
+
+
+class ClosedLoopRunner(EpisodeRunner):
+    """Re-runs a route's traffic with the ego under a policy's control."""
+
+    def __init__(
+        self,
+        town: TownNetwork,
+        spec,
+        scratch: Path,
+        expert: Episode,
+        policy: Policy,
+        lane_map: LaneMap,
+        renderer=None,
+        weather: Weather | None = None,
+        limits: DriveLimits = DriveLimits(),
+    ):
+        super().__init__(town, spec, scratch)
+        self.expert, self.policy, self.lane_map = expert, policy, lane_map
+        self.renderer, self.weather, self.limits = renderer, weather, limits
+        self.lights = {h.uid: h for h in town.lights}
+        self.plan = expert.plan.points
+        self.goal = _progress_of(self.plan, [(f.ego.x, f.ego.y) for f in expert.frames])
+        expert_s = len(expert.frames) * STEP_S
+        self.max_s = limits.max_seconds or 2.0 * expert_s + 20.0
+        self.last: RouteResult | None = None
+
+    def run(self) -> RouteResult:  # type: ignore[override]
+        self._start()
+        try:
+            return self._drive()
+        finally:
+            libsumo.close()
+
+    def _drive(self) -> RouteResult:
+        self.depart()
+        self.policy.reset()
+        planners = ExpertPlanners(self.expert.plan)
+        controller = WaypointController()
+        monitor = InfractionMonitor(self.town, self.lane_map)
+        state: EgoState | None = None
+        prev: Frame | None = None
+        path, progress, best = [], 0, 0
+        anchor = (0.0, 0)  # (time, progress) of the last progress or red-light wait
+        off_road_m, distance, ending, step, elapsed = 0.0, 0.0, "timeout", 0, 0.0
+        t0 = libsumo.simulation.getTime()
+        while True:
+            frame = self.record()
+            if state is None or step <= self.limits.warm_frames:
+                yaw_rate = (
+                    0.0 if prev is None else wrap_angle(frame.ego.yaw - prev.ego.yaw) / STEP_S
+                )
+                state = EgoState(
+                    frame.ego.x, frame.ego.y, frame.ego.yaw, frame.speed, frame.accel, yaw_rate
+                )
+            ego = _with_pose(frame.ego, state)
+            frame.ego = ego
+            off = monitor.check(frame, prev, ego)
+            progress = _advance(self.plan, progress, state)
+            if progress > best and off:
+                off_road_m += progress - best
+            best = max(best, progress)
+            path.append((state.x, state.y))
+            elapsed = frame.time - t0
+            if best - anchor[1] >= BLOCKED_PROGRESS_M or _waiting_at_red(frame):
+                anchor = (elapsed, best)
+            if best >= self.goal - COMPLETION_MARGIN_M:
+                ending = "completed"
+                break
+            if np.hypot(*(self.plan[progress] - (state.x, state.y))) > ROUTE_DEVIATION_M:
+                ending = "route_deviation"
+                break
+            if elapsed - anchor[0] >= BLOCKED_S:
+                ending = "blocked"
+                break
+            if elapsed >= self.max_s:
+                break
+            obs = self._observe(step, elapsed, frame, state, planners)
+            if step < self.limits.warm_frames:
+                if hasattr(self.policy, "observe"):
+                    self.policy.observe(obs)  # the model's history
+                libsumo.simulationStep()  # SUMO's expert drives the history frames
+            else:
+                control = controller.step(self.policy.waypoints(obs), state.speed)
+                state = self._move(state, control, ego)
+                libsumo.simulationStep()
+            distance += float(np.hypot(state.x - path[-1][0], state.y - path[-1][1]))
+            prev, step = frame, step + 1
+            if EGO_ID not in libsumo.vehicle.getIDList():
+                ending = "route_deviation"  # SUMO lost the ego (left the network)
+                break
+        driven = self.goal if ending == "completed" else min(best, self.goal)
+        completion = 100.0 * max(0.0, driven - off_road_m) / max(self.goal, 1.0)
+        infractions = monitor.infractions
+        return RouteResult(
+            route="",
+            ending=ending,
+            completion=round(completion, 3),
+            penalty=penalty(infractions),
+            score=round(driving_score(completion, infractions), 3),
+            infractions=infractions,
+            duration_s=round(elapsed, 2),
+            distance_m=round(distance, 2),
+            off_road_m=round(off_road_m, 2),
+            steps=step,
+            path=np.asarray(path),
+        )
+
+    def _observe(self, step, elapsed, frame: Frame, state: EgoState, planners) -> Observation:
+        plan = planners.step(np.array([state.x, state.y]))
+        views = None
+        if self.policy.needs_images and self.renderer is not None:
+            heads = [(self.lights[u], s) for u, s in sorted(frame.light_states.items())]
+            rgb = self.renderer.render(
+                frame.ego, frame.actors, heads, self.weather, masks=False
+            ).rgb
+            h = rgb.shape[0] // 4
+            views = [Image.fromarray(rgb[i * h : (i + 1) * h]) for i in range(4)]
+        return Observation(
+            step=step,
+            time_s=elapsed,
+            state=state,
+            command=int(plan.command),
+            target_point=to_ego(np.asarray(plan.target), state),
+            views=views,
+        )
+
+    def _move(self, state: EgoState, control: Control, ego: Actor) -> EgoState:
+        nxt = bicycle_step(state, control, STEP_S)
+        hx, hy = math.cos(nxt.yaw), math.sin(nxt.yaw)
+        front = (nxt.x + hx * ego.length / 2.0, nxt.y + hy * ego.length / 2.0)
+        angle = (90.0 - math.degrees(nxt.yaw)) % 360.0  # SUMO: clockwise from north
+        libsumo.vehicle.moveToXY(EGO_ID, "", -1, front[0], front[1], angle, keepRoute=2)
+        libsumo.vehicle.setSpeed(EGO_ID, nxt.speed)
+        return nxt
+
+
+def _with_pose(ego: Actor, state: EgoState) -> Actor:
+    """The ego actor at the controlled pose (SUMO's record of it lags by the mapping)."""
+    c, s = math.cos(state.yaw), math.sin(state.yaw)
+    return Actor(
+        **{
+            **ego.__dict__,
+            "x": state.x,
+            "y": state.y,
+            "yaw": state.yaw,
+            "vx": c * state.speed,
+            "vy": s * state.speed,
+        }
+    )
+
+
+def _advance(plan: np.ndarray, progress: int, state: EgoState) -> int:
+    """The plan index (metres, 1 m apart) nearest the ego within the next stretch."""
+    window = plan[progress : progress + PLAN_SEARCH_M]
+    d = np.hypot(window[:, 0] - state.x, window[:, 1] - state.y)
+    return progress + int(np.argmin(d))
+
+
+def _progress_of(plan: np.ndarray, points: list[tuple[float, float]]) -> int:
+    progress = 0
+    for x, y in points:
+        progress = _advance(plan, progress, EgoState(x, y, 0.0, 0.0))
+    return progress
+
+
+def _waiting_at_red(frame: Frame) -> bool:
+    if frame.next_light is None:
+        return False
+    _, dist, light = frame.next_light
+    return light == LightState.RED and dist < RED_WAIT_RADIUS_M

@@ -1,0 +1,199 @@
+"""Closed-loop driving: the controller and the bicycle model by hand, infractions and scores
+with the leaderboard's coefficients, and real SUMO routes of the ``tiny`` preset driven by
+the logged expert's waypoints, by a policy that never moves and by a trained model."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from datamodules.errors import DataError
+from datamodules.lmdrive.conventions import LightState
+from datamodules.sim.episode import Actor, Frame
+from lit_modules.config import ConfigError
+from lit_modules.drive import __main__ as drive_cli
+from lit_modules.drive.control import (
+    MAX_ACCEL,
+    MAX_BRAKE_DECEL,
+    PID,
+    Control,
+    EgoState,
+    WaypointController,
+    bicycle_step,
+)
+from lit_modules.drive.episode import DriveLimits, InfractionMonitor
+from lit_modules.drive.infractions import (
+    PENALTY,
+    Infraction,
+    box_corners,
+    boxes_overlap,
+    driving_score,
+    penalty,
+)
+
+
+def test_pid_and_controller_by_hand():
+    pid = PID(1.0, 2.0, 3.0, window=4)
+    assert pid.step(1.0) == pytest.approx(1.0 + 2.0 * 0.25 + 3.0 * 1.0)
+    assert pid.step(1.0) == pytest.approx(1.0 + 2.0 * 0.5 + 0.0)
+    straight = np.stack([2.0 * np.arange(1, 7), np.zeros(6)], axis=1)  # 2 m per 0.5 s
+    c = WaypointController().step(straight, speed=0.0)
+    # desired 4 m/s; speed error clipped to 0.25: 5*0.25 + 0.5*0.25/40 + 1*0.25 > 0.75
+    assert c.desired_speed == pytest.approx(4.0) and c.throttle == 0.75 and not c.brake
+    assert c.steer == 0.0  # no steering at standstill
+    left = np.array([[2.0, 2.0], [2.0, 2.0]] + [[2.0, 2.0]] * 4)
+    c = WaypointController().step(left, speed=5.0)
+    # aim (2, 2): 45 degrees / 90 = 0.5 -> 1.25*0.5 + 0.75*0.5/40 + 0.3*0.5
+    assert c.steer == pytest.approx(0.625 + 0.009375 + 0.15) and c.brake  # 0 m/s desired
+    fast = WaypointController().step(straight, speed=4.5)  # 4.5 > 1.1 * 4
+    assert fast.brake and fast.throttle == 0.0
+
+
+def test_bicycle_model_by_hand():
+    s = bicycle_step(EgoState(0.0, 0.0, 0.0, 0.0), Control(0.0, 0.75, False, 4.0), 0.1)
+    assert s.speed == pytest.approx(MAX_ACCEL * 0.1)
+    assert s.x == pytest.approx(MAX_ACCEL * 0.1 / 2 * 0.1) and s.y == 0.0
+    s = bicycle_step(EgoState(0.0, 0.0, math.pi / 2, 0.5), Control(0.0, 0.0, True, 0.0), 0.1)
+    assert s.speed == 0.0 and s.accel == pytest.approx(-0.5 / 0.1)  # never backwards
+    assert MAX_BRAKE_DECEL * 0.1 > 0.5 and s.y == pytest.approx(0.25 * 0.1) and abs(s.x) < 1e-12
+    left = bicycle_step(EgoState(0.0, 0.0, 0.0, 5.0), Control(0.5, 0.0, False, 5.0), 0.1)
+    assert left.yaw > 0 and left.y > 0 and left.yaw_rate > 0  # positive steer turns left
+
+
+def test_boxes_penalties_and_scores_by_hand():
+    a = box_corners(0.0, 0.0, 0.0, 4.0, 2.0)
+    assert np.allclose(a[0], [2.0, 1.0]) and np.allclose(a[2], [-2.0, -1.0])
+    assert boxes_overlap(a, box_corners(3.9, 0.0, 0.0, 4.0, 2.0))
+    assert not boxes_overlap(a, box_corners(4.1, 0.0, 0.0, 4.0, 2.0))
+    # Rotated 45 degrees its corner reaches (2 + 1) / sqrt(2) = 2.12 m back along x, so it
+    # touches the first box while its centre is within 2 + 2.12 = 4.12 m.
+    assert boxes_overlap(a, box_corners(4.0, 0.0, math.pi / 4, 4.0, 2.0))
+    assert not boxes_overlap(a, box_corners(4.3, 0.0, math.pi / 4, 4.0, 2.0))
+    inf = [Infraction("collision_pedestrian", 1.0, 0, 0), Infraction("red_light", 2.0, 0, 0)]
+    assert penalty(inf) == pytest.approx(0.5 * 0.7)
+    assert driving_score(80.0, inf) == pytest.approx(28.0)
+    assert driving_score(100.0, []) == 100.0
+    assert PENALTY["collision_vehicle"] == 0.60 and PENALTY["collision_layout"] == 0.65
+
+
+def _actor(sumo_id, kind, x, y, yaw=0.0, length=4.6, width=1.9) -> Actor:
+    return Actor(1, sumo_id, kind, "sedan", x, y, yaw, length, width, 1.5, 0.0, 0.0, 0)
+
+
+def _frame(ego, actors, lane, lights=None, t=10.0) -> Frame:
+    return Frame(
+        t, ego, 0.0, 0.0, lane, 0.0, actors, lights or {}, None, None, None, None, False, 13.9
+    )
+
+
+@pytest.fixture(scope="module")
+def grid_town(town_cache):
+    from datamodules.sim.episode import TownNetwork
+    from datamodules.sim.towns import build_town, get_town
+    from lit_modules.drive.episode import LaneMap
+
+    network = TownNetwork(build_town(get_town("grid")))
+    return network, LaneMap(network)
+
+
+def test_a_forced_collision_and_a_red_light_are_detected_and_penalised(grid_town):
+    network, lanes = grid_town
+    head = network.lights[0]
+    lane = next(ln for ln in network.net.getEdge(head.edge_id).getLanes() if ln.allows("passenger"))
+    x, y = lane.getShape()[-1]  # at the stop line, on the road
+    ego = _actor("ego", "vehicle", x, y)
+    stopped = _actor("parked", "vehicle", x + 2.0, y)  # the ego placed into a stopped vehicle
+    monitor = InfractionMonitor(network, lanes)
+    assert not monitor.check(_frame(ego, [stopped], lane.getID()), None, ego)  # on the road
+    assert [i.kind for i in monitor.infractions] == ["collision_vehicle"]
+    monitor.check(_frame(ego, [stopped], lane.getID()), None, ego)
+    assert len(monitor.infractions) == 1  # one collision per road user
+    assert driving_score(100.0, monitor.infractions) == pytest.approx(60.0)
+    # Entering the junction from this approach on red, then on green.
+    inside = next(c.getViaLaneID() for c in lane.getOutgoing() if c.getViaLaneID())
+    prev = _frame(ego, [], lane.getID(), {head.uid: LightState.RED}, t=9.9)
+    monitor.check(_frame(ego, [], inside), prev, ego)
+    assert monitor.infractions[-1].kind == "red_light"
+    green = InfractionMonitor(network, lanes)
+    prev = _frame(ego, [], lane.getID(), {head.uid: LightState.GREEN}, t=9.9)
+    green.check(_frame(ego, [], inside), prev, ego)
+    assert green.infractions == []
+    # 20 m off the road: off-road and, once, into the layout.
+    far = _actor("ego", "vehicle", x + 1000.0, y + 1000.0)
+    off = InfractionMonitor(network, lanes)
+    assert off.check(_frame(far, [], lane.getID()), None, far)
+    off.check(_frame(far, [], lane.getID()), None, far)
+    assert [i.kind for i in off.infractions] == ["collision_layout"]
+
+
+@pytest.fixture(scope="module")
+def tiny_route(tiny_dataset):
+    from lit_modules.drive.routes import expert_episode, route_setting
+
+    root, _ = tiny_dataset
+    route = sorted(root.glob("routes_*"))[0]
+    setting = route_setting(route, render=False)
+    return setting, expert_episode(setting)
+
+
+def test_the_expert_waypoints_complete_a_route_with_no_infraction_twice_alike(tiny_route):
+    from lit_modules.drive.policies import LoggedExpertPolicy
+    from lit_modules.drive.routes import drive
+
+    setting, expert = tiny_route
+    runs = [drive(setting, expert, LoggedExpertPolicy(expert), DriveLimits(warm_frames=5))]
+    runs.append(drive(setting, expert, LoggedExpertPolicy(expert), DriveLimits(warm_frames=5)))
+    first = runs[0]
+    assert first.ending == "completed" and first.completion == 100.0 and first.infractions == []
+    assert first.score == 100.0 and first.route == setting.path.name
+    assert np.array_equal(first.path, runs[1].path)  # same seed: the same drive
+    # The controller tracks the log: the driven path stays within 1 m of the expert's.
+    logged = np.array([(f.ego.x, f.ego.y) for f in expert.frames])
+    gaps = [np.hypot(*(logged - p).T).min() for p in first.path]
+    assert max(gaps) < 1.0, max(gaps)
+
+
+def test_a_driver_that_never_moves_is_blocked(tiny_route):
+    from lit_modules.drive.policies import StopPolicy
+    from lit_modules.drive.routes import drive
+
+    setting, expert = tiny_route
+    result = drive(setting, expert, StopPolicy(), DriveLimits(warm_frames=5))
+    assert result.ending == "blocked" and result.completion < 30.0
+    assert result.duration_s >= 30.0
+
+
+def test_a_trained_model_drives_and_contracts_are_checked(tiny_dataset, ladder):
+    from lit_modules.drive.policies import ModelPolicy
+    from lit_modules.drive.routes import drive, expert_episode, route_setting
+
+    _, out, rc = ladder
+    assert rc == 0
+    runs = out / "runs"
+    root, _ = tiny_dataset
+    setting = route_setting(sorted(root.glob("routes_*"))[1], render=True)
+    expert = expert_episode(setting)
+    ckpt = runs / "ru_sidecar" / "seed0" / "checkpoints" / "best.ckpt"
+    results = [
+        drive(setting, expert, ModelPolicy(ckpt, setting.resolution), DriveLimits(8.0, 5))
+        for _ in range(2)
+    ]
+    assert results[0].steps > 50 and 0.0 <= results[0].score <= 100.0
+    assert np.array_equal(results[0].path, results[1].path)  # same checkpoint, same drive
+    with pytest.raises(ConfigError, match="not deployable"):
+        ModelPolicy(runs / "sim_state" / "seed0" / "checkpoints" / "best.ckpt", (128, 96))
+    with pytest.raises(ConfigError, match="at least at its input size"):
+        ModelPolicy(ckpt, (32, 24))
+
+
+def test_routes_the_simulator_did_not_make_are_refused(ladder):
+    from lit_modules.drive.routes import route_setting
+
+    root, _, _ = ladder
+    route = sorted(p for p in Path(root).iterdir() if p.is_dir())[0]
+    with pytest.raises(DataError, match="only routes generated by the embedded simulator"):
+        route_setting(route)
+    assert drive_cli.main(["--reference", "nope", "--data", str(root), "--out", "x"]) == 2
