@@ -19,6 +19,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from datamodules.errors import UserError
+from lit_modules.drive import RESULTS as DRIVES
 from lit_modules.presets import ALL, BASELINE, CONTROL, PRIMARY
 from lit_modules.records import (
     DYN_COLUMNS,
@@ -28,6 +29,12 @@ from lit_modules.records import (
     SLOT_LISTS,
     SLOT_SPREADS,
     TAG_COLUMNS,
+)
+from reports.closed_loop import (
+    closed_loop_table,
+    fde_score_correlation,
+    load_drives,
+    paired_scores,
 )
 
 BOOTSTRAP_RESAMPLES = 10_000
@@ -278,6 +285,7 @@ class Aligned:
     order: list[str]
     route_idx: np.ndarray
     n_routes: int
+    route_names: list[str] = field(default_factory=list)
 
     @property
     def ref(self) -> RecordSet:
@@ -307,7 +315,8 @@ def align(directory: Path | str, split: str) -> Aligned:
     order = [c for c in ALL if c in seeds] + sorted(c for c in seeds if c not in ALL)
     encoded = pc.dictionary_encode(next(iter(sets.values())).route_id)
     route_idx = encoded.indices.to_numpy(zero_copy_only=False).astype(np.int64)
-    return Aligned(sets, seeds, order, route_idx, len(encoded.dictionary))
+    names = [str(n) for n in encoded.dictionary.to_pylist()]
+    return Aligned(sets, seeds, order, route_idx, len(names), names)
 
 
 def main_table(a: Aligned) -> list[dict]:
@@ -584,6 +593,36 @@ def analyze(directory: Path | str, split: str = "test") -> dict:
         "generator": generator,
         "splits": _splits(a, split),
         "meta": _meta(a, split),
+        **closed_loop_results(a, Path(directory).parent / DRIVES),
+    }
+
+
+def closed_loop_results(a: Aligned, folder: Path) -> dict:
+    """The closed-loop section, when ``python -m lit_modules.drive`` wrote records there."""
+    if not folder.is_dir() or not any(folder.glob("*.parquet")):
+        return {}
+    drives = load_drives(folder)
+    route_fde = {
+        c: dict(
+            zip(
+                a.route_names,
+                np.mean(
+                    [route_means(a.sets[(c, s)].fde, a.route_idx, a.n_routes) for s in a.seeds[c]],
+                    axis=0,
+                ).tolist(),
+                strict=True,
+            )
+        )
+        for c in a.order
+    }
+    drivers = {c for c, _ in drives}
+    pairs = [(c, ALL[c].control) for c in ALL if c in drivers and ALL[c].control in drivers]
+    return {
+        "closed_loop": {
+            "table": closed_loop_table(drives),
+            "paired_vs_control": paired_scores(drives, pairs, bootstrap_ci),
+            "fde_score_spearman": fde_score_correlation(drives, route_fde),
+        }
     }
 
 

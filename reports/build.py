@@ -20,6 +20,7 @@ from datamodules.files import atomic_directory, atomic_write_text
 from lit_modules.interfaces import get_interface
 from lit_modules.presets import ALL
 from reports.analysis import BASELINE, CONTROL, PRIMARY, load_records, route_means
+from reports.closed_loop import INFRACTION_KINDS
 from reports.figures import horizon_figure, route_delta_figure, sample_figure
 
 SUMMARY = "experiment.json"
@@ -228,6 +229,8 @@ def _tables(results: dict, names: dict, configs: list[str]) -> dict:
         "gate_names": GATE_NAMES,
         "diagnostics": results["actor_diagnostics"],
         "generator": results["generator"],
+        "closed_loop": results.get("closed_loop"),
+        "infraction_kinds": INFRACTION_KINDS,
         "splits": results["splits"],
         "provenance": provenance,
         "configs": {k: v for k, v in results["meta"].get("run_configs", {}).items() if v},

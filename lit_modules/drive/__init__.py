@@ -1,2 +1,4 @@
 """Closed-loop driving in the embedded simulator: a model's waypoints steer the ego through
 SUMO traffic on held-out routes, scored with CARLA-leaderboard-style infractions."""
+
+RESULTS = "closed_loop"  # the ladder folder's subfolder of closed-loop records

@@ -27,11 +27,11 @@ from datamodules.files import atomic_write, atomic_write_text
 from datamodules.parallel import Engine, map_jobs
 from lit_modules.checkpoint import run_datamodule
 from lit_modules.config import ConfigError
+from lit_modules.drive import RESULTS
 from lit_modules.drive.episode import DriveLimits
 from lit_modules.provenance import provenance
 
 REFERENCES = ("expert_waypoints", "const_vel", "stop")
-RESULTS = "closed_loop"
 
 
 @dataclass(frozen=True)

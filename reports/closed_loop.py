@@ -1,0 +1,120 @@
+"""Closed-loop results beside the open-loop ones: driving score, route completion and
+infractions per 100 km per driver (mean ± std over seeds), the route-paired Δ driving score
+of every row against its matched control with a bootstrap CI, and how well a route's
+open-loop FDE predicts its closed-loop score (rank correlation over routes)."""
+
+from __future__ import annotations
+
+import json
+import re
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+
+from lit_modules.drive.infractions import PENALTY
+from lit_modules.presets import ALL
+
+DRIVER = re.compile(r"^(?P<config>.+)_seed(?P<seed>\d+)$")
+INFRACTION_KINDS = tuple(PENALTY)
+
+
+def load_drives(folder: Path) -> dict[tuple[str, int | None], dict[str, dict]]:
+    """``{(config, seed or None for references): {route: row}}`` from the Parquet records."""
+    out = {}
+    for path in sorted(Path(folder).glob("*.parquet")):
+        m = DRIVER.match(path.stem)
+        key = (m["config"], int(m["seed"])) if m else (path.stem, None)
+        rows = pq.read_table(path).to_pylist()
+        out[key] = {r["route"]: {**r, "infractions": json.loads(r["infractions"])} for r in rows}
+    return out
+
+
+def _spearman(a: np.ndarray, b: np.ndarray) -> float | None:
+    ok = np.isfinite(a) & np.isfinite(b)
+    if ok.sum() < 3:
+        return None
+    ra = np.argsort(np.argsort(a[ok])).astype(float)
+    rb = np.argsort(np.argsort(b[ok])).astype(float)
+    if ra.std() == 0 or rb.std() == 0:
+        return None
+    return float(np.corrcoef(ra, rb)[0, 1])
+
+
+def closed_loop_table(drives: dict) -> list[dict]:
+    """One row per driver: means over routes, then mean ± std over seeds."""
+    by_config: dict[str, list[dict[str, dict]]] = {}
+    for (config, _seed), routes in sorted(drives.items(), key=lambda kv: str(kv[0])):
+        by_config.setdefault(config, []).append(routes)
+    order = [c for c in ALL if c in by_config] + sorted(c for c in by_config if c not in ALL)
+    table = []
+    for config in order:
+        runs = by_config[config]
+        ds = [np.mean([r["driving_score"] for r in run.values()]) for run in runs]
+        rc = [np.mean([r["route_completion"] for r in run.values()]) for run in runs]
+        km = sum(r["distance_m"] for run in runs for r in run.values()) / 1000.0
+        counts = Counter(i["kind"] for run in runs for r in run.values() for i in r["infractions"])
+        table.append(
+            {
+                "config": config,
+                "seeds": len(runs),
+                "routes": len(runs[0]),
+                "driving_score": float(np.mean(ds)),
+                "driving_score_std": float(np.std(ds, ddof=1)) if len(ds) > 1 else None,
+                "route_completion": float(np.mean(rc)),
+                "route_completion_std": float(np.std(rc, ddof=1)) if len(rc) > 1 else None,
+                "completed": float(
+                    np.mean([r["ending"] == "completed" for run in runs for r in run.values()])
+                ),
+                "per_100km": {
+                    k: (100.0 * counts[k] / km if km > 0 else None) for k in INFRACTION_KINDS
+                },
+                "km": km,
+            }
+        )
+    return table
+
+
+def route_scores(drives: dict, config: str) -> dict[str, float]:
+    """Driving score per route, averaged over the config's seeds."""
+    runs = [routes for (c, _s), routes in drives.items() if c == config]
+    names = sorted(set.intersection(*(set(r) for r in runs))) if runs else []
+    return {n: float(np.mean([run[n]["driving_score"] for run in runs])) for n in names}
+
+
+def paired_scores(drives: dict, pairs: list[tuple[str, str]], bootstrap) -> list[dict]:
+    """Route-level Δ driving score = score(row) − score(control), with its 95 % CI."""
+    out = []
+    for config, control in pairs:
+        a, b = route_scores(drives, config), route_scores(drives, control)
+        routes = sorted(set(a) & set(b))
+        if not routes:
+            continue
+        d = np.array([a[r] - b[r] for r in routes])
+        lo, hi = bootstrap(d)
+        out.append(
+            {
+                "config": config,
+                "control": control,
+                "mean_delta": float(d.mean()),
+                "ci_low": lo,
+                "ci_high": hi,
+                "wins": int((d > 0).sum()),
+                "routes": len(d),
+            }
+        )
+    return out
+
+
+def fde_score_correlation(drives: dict, route_fde: dict[str, dict[str, float]]) -> dict:
+    """Spearman correlation over routes of open-loop FDE and closed-loop driving score."""
+    out = {}
+    for config, fde in route_fde.items():
+        scores = route_scores(drives, config)
+        routes = sorted(set(scores) & set(fde))
+        if routes:
+            out[config] = _spearman(
+                np.array([fde[r] for r in routes]), np.array([scores[r] for r in routes])
+            )
+    return out
