@@ -97,8 +97,10 @@ class Ladder:
         resources: Resources | None = None,
         jobs: int | None = None,
         split: str = "test",
+        closed_loop: bool = False,
     ):
         self.configs, self.seeds, self.preset = configs, seeds, preset
+        self.closed_loop = closed_loop
         self.data, self.out, self.fit_args, self.generate = (
             Path(data),
             Path(out),
@@ -177,6 +179,34 @@ class Ladder:
         fde = pq.read_table(target, columns=["fde"]).column("fde").to_numpy()
         return float(fde[fde == fde].mean())
 
+    def _drive(self, cid: str, seed: int, drivers: list[str]) -> bool:
+        """Closed-loop driving of the ladder's split (resumable per route)."""
+        self.status[(cid, seed)] = "driving"
+        self.print_table()
+        cmd = [sys.executable, "-m", "lit_modules.drive", *drivers]
+        cmd += ["--data", str(self.data), "--split", self.split, "--out", str(self.out)]
+        with open(self.run_dir(cid, seed) / "drive.log", "a") as log:
+            rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=self._env())
+        if rc.returncode != 0:
+            self.status[(cid, seed)] = (
+                f"driving failed (see {self.run_dir(cid, seed) / 'drive.log'})"
+            )
+        return rc.returncode == 0
+
+    def _drive_references(self) -> bool:
+        """The expert-waypoint and constant-velocity drivers on the same routes (those of a
+        driven checkpoint's split, whose own results are already there)."""
+        for cid, seed in self.order():
+            done = self.run_dir(cid, seed) / DONE
+            if get_interface(ALL[cid].interface).deployable and done.exists():
+                best = json.loads(done.read_text())["best"]
+                refs = ["--ckpt", best, "--reference", "expert_waypoints", "const_vel"]
+                status = self.status[(cid, seed)]
+                ok = self._drive(cid, seed, refs)
+                self.status[(cid, seed)] = status if ok else self.status[(cid, seed)]
+                return ok
+        return True
+
     def _fit_command(self, cid: str, seed: int) -> list[str]:
         cmd = [
             "--config",
@@ -242,6 +272,9 @@ class Ladder:
         fde = self._evaluate(cid, seed, ckpt)
         if fde is None:
             return self.status[(cid, seed)]
+        drives = self.closed_loop and ckpt and get_interface(ALL[cid].interface).deployable
+        if drives and not self._drive(cid, seed, ["--ckpt", ckpt, "--reference"]):
+            return self.status[(cid, seed)]
         val = json.loads((self.run_dir(cid, seed) / DONE).read_text())["val_fde"] if ckpt else None
         if self.split == "val" or val is None:
             return f"done {self.split} {fde:.3f}"
@@ -275,6 +308,8 @@ class Ladder:
                 self.status[(c, s)] = "pending"
         self._schedule(_RayTasks(ray, self.resources) if ray else _Threads(self.jobs))
         failed = [k for k, v in self.status.items() if not v.startswith("done")]
+        if self.closed_loop and not self._drive_references():
+            failed.append(("closed-loop references", -1))
         rc = subprocess.run(
             [
                 sys.executable,
@@ -451,6 +486,13 @@ def main(argv: list[str] | None = None) -> int:
         "recipe search, the test split untouched)",
     )
     p.add_argument(
+        "--closed-loop",
+        action="store_true",
+        help="drive every deployable row's best checkpoint on the split's routes after its "
+        "evaluation (python -m lit_modules.drive), and the expert-waypoint and "
+        "constant-velocity references once",
+    )
+    p.add_argument(
         "--jobs",
         type=int,
         help="runs at a time without --ray (default: this machine's CPUs / CPUs per run)",
@@ -467,6 +509,7 @@ def main(argv: list[str] | None = None) -> int:
         Resources.for_preset(args.preset, args.cpus_per_run, args.gpus_per_run, args.devices),
         args.jobs,
         args.split,
+        args.closed_loop,
     )
     return ladder.run(args.ray)
 
