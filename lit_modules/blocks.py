@@ -12,6 +12,13 @@ from lit_modules.config import PlannerConfig
 # Input scales: speed, acceleration, yaw rate, then the target point.
 EGO_SCALE = (10.0, 5.0, 0.5)
 TARGET_SCALE = 25.0
+# The privileged tables' features in the units of the slot heads' outputs (positions and
+# distances / 20 m, velocities / 5 m/s, sizes / 2 m), so every input starts near 1 as the
+# ego features do: actors (x, y, sin, cos, length, width, height, vx, vy, distance),
+# their futures (x, y, sin, cos, vx, vy per step) and lights (x, y, sin, cos, states).
+ACTOR_SCALE = (20.0, 20.0, 1.0, 1.0, 2.0, 2.0, 2.0, 5.0, 5.0, 20.0)
+FUTURE_SCALE = (20.0, 20.0, 1.0, 1.0, 5.0, 5.0)
+LIGHT_SCALE = (20.0, 20.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
 
 
 def gather_rows(x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:

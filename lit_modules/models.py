@@ -24,7 +24,10 @@ from datamodules.constants import (
 )
 from datamodules.samples import INPUT_KEYS
 from lit_modules.blocks import (
+    ACTOR_SCALE,
     EGO_ROUTE_DIM,
+    FUTURE_SCALE,
+    LIGHT_SCALE,
     Conditioning,
     Planner,
     decoder_stack,
@@ -187,12 +190,13 @@ class SimStateModel(WaypointModel):
         self, actors, actor_class, actor_future=None, actor_future_mask=None
     ) -> torch.Tensor:
         feats = [
-            actors,
+            actors / actors.new_tensor(ACTOR_SCALE),
             nn.functional.one_hot(actor_class.clamp(0, N_CLASSES - 1), N_CLASSES).to(actors.dtype),
         ]
         if self.use_futures:
             m = actor_future_mask.to(actors.dtype)
-            feats += [(actor_future * m[..., None]).flatten(2), m]
+            future = actor_future / actors.new_tensor(FUTURE_SCALE)
+            feats += [(future * m[..., None]).flatten(2), m]
         return self.phi(torch.cat(feats, dim=-1))
 
     def forward(
@@ -214,7 +218,7 @@ class SimStateModel(WaypointModel):
         tok = self.tokens(actors, actor_class, actor_future, actor_future_mask)
         pad = ~actor_mask
         if self.use_lights:
-            tok = torch.cat([tok, self.phi_light(lights)], dim=1)
+            tok = torch.cat([tok, self.phi_light(lights / lights.new_tensor(LIGHT_SCALE))], dim=1)
             pad = torch.cat([pad, ~light_mask], dim=1)
         wp, c = self.planner(q, tok, pad=pad)
         return {"waypoints": wp, "latent": c}
