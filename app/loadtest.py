@@ -143,6 +143,7 @@ def run_load(
 def _phase(url: str, body: dict, report: LoadReport, invalid: float, seed: int) -> None:
     """``report.concurrency`` clients for ``report.seconds``, counted into ``report``."""
     content = json.dumps(body).encode()
+    broken = {kind: invalid_request(body, kind) for kind in INVALID_KINDS}  # built once
     lock = threading.Lock()
     deadline = time.perf_counter() + report.seconds
 
@@ -151,7 +152,7 @@ def _phase(url: str, body: dict, report: LoadReport, invalid: float, seed: int) 
         with httpx.Client(base_url=url, timeout=120) as client:
             while time.perf_counter() < deadline:
                 kind = rng.choice(INVALID_KINDS) if rng.random() < invalid else None
-                data, ctype = invalid_request(body, kind) if kind else (content, "application/json")
+                data, ctype = broken[kind] if kind else (content, "application/json")
                 t0 = time.perf_counter()
                 try:
                     r = client.post("/predict", content=data, headers={"content-type": ctype})

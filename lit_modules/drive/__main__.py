@@ -86,30 +86,22 @@ def drive_job(job: DriveJob) -> dict:
     return row
 
 
-def driver_name(driver: str) -> tuple[str, dict]:
-    """``<config>_seed<s>`` of a checkpoint (with its configs and provenance), or the
-    reference's name."""
-    if driver in REFERENCES:
-        return driver, {}
-    from lit_modules.deployment import DeployedModel
-
-    model = DeployedModel(driver)
+def driver_name(model) -> tuple[str, dict]:
+    """``<config>_seed<s>`` of a loaded checkpoint, with its configs and provenance."""
     meta = {
         "model_config": json.dumps(model.cfg.to_dict()),
         "run_config": json.dumps(model.run_config),
         "train_provenance": json.dumps(model.entry.get("provenance", {})),
-        "checkpoint": str(driver),
+        "checkpoint": str(model.checkpoint),
     }
     return f"{model.name}_seed{model.seed}", meta
 
 
-def split_routes(ckpt: str | None, data: Path, split: str) -> list[Path]:
-    """The routes of the split the checkpoint's run evaluated (the paper's default split for
+def split_route_paths(run_config: dict | None, data: Path, split: str) -> list[Path]:
+    """The routes of the split a checkpoint's run evaluated (the paper's default split for
     references driven alone)."""
-    if ckpt is not None:
-        from lit_modules.deployment import DeployedModel
-
-        dm = run_datamodule(DeployedModel(ckpt).run_config, root=str(data))
+    if run_config is not None:
+        dm = run_datamodule(run_config, root=str(data))
     else:
         from datamodules.datamodule import LMDriveDataModule
 
@@ -155,12 +147,14 @@ def main(argv: list[str] | None = None) -> int:
     drivers = list(args.ckpt) + list(args.reference)
     if not drivers:
         raise ConfigError("nothing to drive", "pass --ckpt and/or --reference")
-    described = {d: driver_name(d) for d in drivers}
-    routes = split_routes(args.ckpt[0] if args.ckpt else None, args.data, args.split)
-    routes = routes[: args.routes] if args.routes else routes
     from lit_modules.deployment import DeployedModel
 
-    history = max([DeployedModel(c).history for c in args.ckpt], default=1)
+    models = [DeployedModel(c) for c in args.ckpt]  # read once here; each worker loads its own
+    described = {c: driver_name(m) for c, m in zip(args.ckpt, models, strict=True)}
+    described |= {r: (r, {}) for r in args.reference}
+    routes = split_route_paths(models[0].run_config if models else None, args.data, args.split)
+    routes = routes[: args.routes] if args.routes else routes
+    history = max([m.history for m in models], default=1)
     limits = DriveLimits(args.max_seconds, HISTORY_STRIDE * (history - 1))
     folder = args.out / RESULTS
     jobs = []
