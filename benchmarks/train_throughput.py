@@ -55,7 +55,7 @@ BF16_PEAK_TFLOPS = {
 
 def model_config(config_id: str, preset: str) -> tuple[ModelConfig, dict]:
     r = render(config_id, preset)
-    m, d = r["model"], r["data"]
+    m, d = r["model"]["config"], r["data"]
     enc = EncoderConfig(
         backbone=m["encoder"]["backbone"],
         image_size=tuple(d["image_size"]),

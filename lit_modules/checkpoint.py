@@ -9,7 +9,7 @@ import torch
 import yaml
 
 from datamodules.datamodule import LMDriveDataModule
-from lit_modules.config import ConfigError, ModelConfig
+from lit_modules.config import ConfigError, ModelConfig, run_model_section
 from lit_modules.interfaces import get_interface
 from lit_modules.module import CHECKPOINT_KEY, LadderModule
 
@@ -36,9 +36,7 @@ def load_module(path: Path | str, map_location: str = "cpu") -> tuple[LadderModu
     entry = ckpt[CHECKPOINT_KEY]
     cfg = ModelConfig.from_dict(entry["model_config"])
     hp = ckpt.get("hyper_parameters", {})
-    module = LadderModule.from_config(
-        cfg, lr=hp.get("lr", 2e-4), weight_decay=hp.get("weight_decay", 1e-4)
-    )
+    module = LadderModule(cfg, lr=hp.get("lr", 2e-4), weight_decay=hp.get("weight_decay", 1e-4))
     try:
         module.load_state_dict(ckpt["state_dict"], strict=True)
     except RuntimeError as exc:
@@ -53,6 +51,6 @@ def load_module(path: Path | str, map_location: str = "cpu") -> tuple[LadderModu
 def run_datamodule(run_config: str | dict | None, **overrides) -> LMDriveDataModule:
     """The DataModule a run trained on; images are read only if its model looks at them."""
     cfg = yaml.safe_load(run_config) if isinstance(run_config, str) else (run_config or {})
-    interface = (cfg.get("model") or {}).get("interface")
+    interface = run_model_section(cfg).get("interface")
     images = get_interface(interface).looks_at_cameras if interface is not None else None
     return LMDriveDataModule.from_run_config(cfg, images=images, **overrides)

@@ -147,3 +147,10 @@ class ModelConfig:
             losses=LossWeights(**parts["losses"][1]),
             **d,
         )
+
+
+def run_model_section(run_config: dict) -> dict:
+    """The model fields of a resolved run config (``model.config``); run configs written
+    before the module took one typed config held the same fields directly under ``model``."""
+    model = run_config.get("model") or {}
+    return model.get("config", model)

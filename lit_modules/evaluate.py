@@ -26,9 +26,9 @@ from datamodules.constants import CYCLIST, HIGH_RELEVANCE, PEDESTRIAN, T
 from datamodules.errors import command
 from datamodules.files import atomic_write, atomic_write_text
 from lit_modules.checkpoint import load_module, run_datamodule
-from lit_modules.config import ConfigError
+from lit_modules.config import ConfigError, ModelConfig, run_model_section
 from lit_modules.diagnostics import ActorInterfaceHealth, slot_report
-from lit_modules.module import LadderModule
+from lit_modules.module import OPTIMISATION_KEYS, LadderModule
 from lit_modules.provenance import provenance
 from lit_modules.records import (
     DYN_COLUMNS,
@@ -47,14 +47,15 @@ from lit_modules.records import (
 
 def _module_from_config(path: Path) -> tuple[LadderModule, dict]:
     cfg = yaml.safe_load(path.read_text())
-    m = dict(cfg["model"])
+    m = dict(run_model_section(cfg))
     m["encoder"] = {
         **m.get("encoder", {}),
         "image_size": tuple(cfg["data"]["image_size"]),
         "history": cfg["data"]["history"],
         "views": len(cfg["data"]["views"]),
     }
-    module = LadderModule(**m)
+    optimisation = {k: v for k, v in cfg["model"].items() if k in OPTIMISATION_KEYS}
+    module = LadderModule(ModelConfig.from_dict(m), **optimisation)
     if any(p.numel() for p in module.parameters()):
         raise ConfigError(
             f"{module.cfg.config_id!r} has parameters: evaluate its trained checkpoint with --ckpt"

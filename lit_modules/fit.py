@@ -58,11 +58,12 @@ class LadderCLI(LightningCLI):
 
     def add_arguments_to_parser(self, parser) -> None:
         parser.add_class_arguments(RunOptions, "run")
-        parser.link_arguments("data.image_size", "model.encoder.image_size", apply_on="parse")
-        parser.link_arguments("data.history", "model.encoder.history", apply_on="parse")
-        parser.link_arguments("data.views", "model.encoder.views", compute_fn=len, apply_on="parse")
+        enc = "model.config.encoder"
+        parser.link_arguments("data.image_size", f"{enc}.image_size", apply_on="parse")
+        parser.link_arguments("data.history", f"{enc}.history", apply_on="parse")
+        parser.link_arguments("data.views", f"{enc}.views", compute_fn=len, apply_on="parse")
         parser.link_arguments(
-            "model.interface", "data.images", compute_fn=looks_at_cameras, apply_on="parse"
+            "model.config.interface", "data.images", compute_fn=looks_at_cameras, apply_on="parse"
         )
 
     def before_instantiate_classes(self) -> None:

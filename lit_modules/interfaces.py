@@ -22,7 +22,7 @@ class Interface:
     """Capabilities of one model interface.
 
     Args:
-        name: the ``model.interface`` value.
+        name: the ``model.config.interface`` value.
         deployable: takes only the inputs group (RGB, ego state, command, target point),
             so it may be served and evaluated as a camera-first system.
         has_slots: predicts actor slots, scores and futures (the student interface).

@@ -9,7 +9,7 @@ import lightning as L
 import torch
 from torchmetrics import MetricCollection
 
-from lit_modules.config import ConfigError, EncoderConfig, LossWeights, ModelConfig, PlannerConfig
+from lit_modules.config import ConfigError, ModelConfig
 from lit_modules.diagnostics import ActorInterfaceHealth, slot_report
 from lit_modules.losses import compute_losses
 from lit_modules.metrics import ADE, FDE, HorizonL2, horizon_names
@@ -19,18 +19,15 @@ from lit_modules.provenance import provenance
 CHECKPOINT_KEY = "ru_sidecar"
 RNG_KEY = "ru_sidecar_rng"
 LR_SCHEDULES = ("constant", "cosine")
+OPTIMISATION_KEYS = ("lr", "weight_decay", "lr_schedule", "warmup_steps")
 
 
 class LadderModule(L.LightningModule):
     """One configuration of the control ladder.
 
     Args:
-        config_id: the ladder row (``ru_sidecar``, ``plain_wp``, ...).
-        interface: ``plain``, ``student``, ``sim_state``, ``sim_state_dyn``, ``oracle``,
-            ``ego_status`` or ``const_vel``.
-        encoder, planner: sizes of the shared modules.
-        losses: λ of every term; 0 disables a term, never a module.
-        n_slots, k: actor slots N and selected actors K.
+        config: the model (ladder row id, interface, encoder and planner sizes, λ of every
+            term, slots N and selected actors K); LightningCLI fills it from ``model.config``.
         lr, weight_decay: AdamW.
         lr_schedule: ``constant`` (the paper) or ``cosine``: linear warm-up over
             ``warmup_steps``, then cosine decay to 0 at ``trainer.max_steps``.
@@ -39,28 +36,14 @@ class LadderModule(L.LightningModule):
 
     def __init__(
         self,
-        config_id: str = "ru_sidecar",
-        interface: str = "student",
-        encoder: EncoderConfig = EncoderConfig(),  # noqa: B008 - frozen dataclass default
-        planner: PlannerConfig = PlannerConfig(),  # noqa: B008
-        losses: LossWeights = LossWeights(),  # noqa: B008
-        n_slots: int = 16,
-        k: int = 5,
+        config: ModelConfig = ModelConfig(),  # noqa: B008 - frozen dataclass default
         lr: float = 2e-4,
         weight_decay: float = 1e-4,
         lr_schedule: str = "constant",
         warmup_steps: int = 0,
     ):
         super().__init__()
-        self.cfg = ModelConfig(
-            config_id=config_id,
-            interface=interface,
-            encoder=encoder if isinstance(encoder, EncoderConfig) else EncoderConfig(**encoder),
-            planner=planner if isinstance(planner, PlannerConfig) else PlannerConfig(**planner),
-            losses=losses if isinstance(losses, LossWeights) else LossWeights(**losses),
-            n_slots=n_slots,
-            k=k,
-        )
+        self.cfg = config if isinstance(config, ModelConfig) else ModelConfig.from_dict(config)
         if lr_schedule not in LR_SCHEDULES:
             raise ConfigError(
                 f"unknown lr_schedule {lr_schedule!r}; choose one of {', '.join(LR_SCHEDULES)}"
@@ -83,21 +66,6 @@ class LadderModule(L.LightningModule):
             ActorInterfaceHealth(self.cfg.k) if self.cfg.capabilities.has_slots else None
         )
         self.run_config: dict | None = None
-
-    @classmethod
-    def from_config(cls, cfg: ModelConfig, **optimisation) -> LadderModule:
-        """The module of a typed config (checkpoints and evaluation rebuild it this way; the
-        flat signature above is what LightningCLI and the YAML configs fill)."""
-        return cls(
-            config_id=cfg.config_id,
-            interface=cfg.interface,
-            encoder=cfg.encoder,
-            planner=cfg.planner,
-            losses=cfg.losses,
-            n_slots=cfg.n_slots,
-            k=cfg.k,
-            **optimisation,
-        )
 
     def _metrics(self, prefix: str) -> MetricCollection:
         return MetricCollection(

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import yaml
 
+from datamodules.constants import N_SLOTS, K
 from datamodules.splits import PAPER_RATIO
 from lit_modules.interfaces import get_interface
 
@@ -260,13 +261,15 @@ def render(config_id: str, preset: str, seed: int = 0) -> dict:
             **p["trainer"],
         },
         "model": {
-            "config_id": config_id,
-            "interface": interface,
-            "encoder": {"backbone": p["encoder"]["backbone"], "pretrained_path": None},
-            "planner": p["planner"],
-            "losses": losses,
-            "n_slots": 16,
-            "k": 5,
+            "config": {
+                "config_id": config_id,
+                "interface": interface,
+                "encoder": {"backbone": p["encoder"]["backbone"], "pretrained_path": None},
+                "planner": p["planner"],
+                "losses": losses,
+                "n_slots": N_SLOTS,
+                "k": K,
+            },
             "lr": 2.0e-4,
             "weight_decay": 1.0e-4,
             "lr_schedule": p["recipe"]["lr_schedule"],

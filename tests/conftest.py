@@ -29,11 +29,11 @@ def tiny_dataset(tmp_path_factory, town_cache) -> tuple[Path, dict]:
 LADDER_CONFIGS = ["plain_wp", "ru_sidecar", "shuffled_teacher", "const_vel"]
 # Small models and data settings for end-to-end runs on the hand-made datasets.
 FIT_SMALL = [
-    "--model.planner.hidden",
+    "--model.config.planner.hidden",
     "32",
-    "--model.planner.layers",
+    "--model.config.planner.layers",
     "1",
-    "--model.planner.heads",
+    "--model.config.planner.heads",
     "2",
     "--data.image_size",
     "[64, 48]",

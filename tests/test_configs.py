@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import yaml
 
-from lit_modules.config import LossWeights, ModelConfig
+from lit_modules.config import LossWeights, ModelConfig, run_model_section
 from lit_modules.fit import build_cli
 from lit_modules.presets import ALL, LADDER, PRESETS, config_path, render
 
@@ -15,7 +15,7 @@ from lit_modules.presets import ALL, LADDER, PRESETS, config_path, render
 def test_committed_config_matches_the_table(config_id, preset):
     committed = yaml.safe_load(config_path(config_id, preset).read_text())
     assert committed == render(config_id, preset), "run: python -m lit_modules.presets"
-    m = committed["model"]
+    m = committed["model"]["config"]
     ModelConfig(config_id=config_id, interface=m["interface"], losses=LossWeights(**m["losses"]))
 
 
@@ -37,7 +37,7 @@ def test_ladder_rows_follow_design_table():
     }
     assert all(LADDER[c].teacher == LADDER[LADDER[c].control].teacher for c in controls)
     paper = render("ru_sidecar", "paper")
-    assert paper["model"]["planner"] == {
+    assert paper["model"]["config"]["planner"] == {
         "hidden": 512,
         "layers": 8,
         "heads": 8,
@@ -47,7 +47,7 @@ def test_ladder_rows_follow_design_table():
     }
     assert paper["data"]["image_size"] == [224, 224] and paper["data"]["batch_size"] == 128
     assert (
-        paper["model"]["encoder"]["backbone"] == "convnext_tiny"
+        paper["model"]["config"]["encoder"]["backbone"] == "convnext_tiny"
         and paper["trainer"]["precision"] == "bf16-mixed"
     )
 
@@ -76,3 +76,11 @@ def test_cli_builds_models_from_the_configs(config_id, preset, tmp_path):
         render(config_id, preset)["data"]["image_size"]
     )
     assert cli.model.cfg.encoder.history == render(config_id, preset)["data"]["history"]
+
+
+def test_run_model_section_reads_both_run_config_layouts():
+    fields = {"config_id": "plain_wp", "interface": "plain"}
+    assert run_model_section({"model": {"config": fields, "lr": 2e-4}}) == fields
+    # Checkpoints written before the module took one typed config.
+    assert run_model_section({"model": {**fields, "lr": 2e-4}})["interface"] == "plain"
+    assert run_model_section({}) == {}

@@ -14,6 +14,7 @@ import yaml
 from datamodules.datamodule import LMDriveDataModule
 from lit_modules import export_teacher, fit
 from lit_modules.checkpoint import load_module, read_checkpoint
+from lit_modules.config import EncoderConfig, LossWeights, ModelConfig, PlannerConfig
 from lit_modules.module import LadderModule
 from lit_modules.presets import config_path
 from tests.conftest import FIT_SMALL as SMALL
@@ -62,7 +63,10 @@ def test_fit_checkpoints_provenance_and_resume(dataset, tmp_path, capsys):
     entry = read_checkpoint(ck / "best.ckpt")["ru_sidecar"]
     assert entry["model_config"]["config_id"] == "ru_sidecar"
     run_cfg = yaml.safe_load(entry["run_config"])
-    assert run_cfg["data"]["root"] == str(dataset) and run_cfg["model"]["losses"]["dyn"] == 1.0
+    assert (
+        run_cfg["data"]["root"] == str(dataset)
+        and run_cfg["model"]["config"]["losses"]["dyn"] == 1.0
+    )
     prov = entry["provenance"]
     assert prov["git_revision"] and "torch" in prov["versions"] and prov["device"]
     assert prov["precision"] == "32-true" and prov["data"]["splits"]["train"]["routes"] == 9
@@ -89,11 +93,13 @@ def test_checkpoint_round_trip_reproduces_predictions(dataset, tmp_path):
         split_ratio=(0.6, 0.2, 0.2),
     )
     module = LadderModule(
-        config_id="wp_student",
-        interface="student",
-        losses={"wp": 1.0, "fwd": 0.5},
-        planner={"hidden": 32, "layers": 1, "heads": 2},
-        encoder={"image_size": (64, 48), "history": 2},
+        ModelConfig(
+            config_id="wp_student",
+            interface="student",
+            losses=LossWeights(wp=1.0, fwd=0.5),
+            planner=PlannerConfig(hidden=32, layers=1, heads=2),
+            encoder=EncoderConfig(image_size=(64, 48), history=2),
+        )
     )
     trainer = L.Trainer(
         max_steps=3,
@@ -127,7 +133,7 @@ def test_build_time_errors(dataset, tmp_path, capsys):
     with pytest.raises(SystemExit):
         _fit("plain_wp", dataset, tmp_path / "a", 2, "--model.bogus_key", "1")
     capsys.readouterr()
-    assert _fit("plain_wp", dataset, tmp_path / "b", 2, "--model.losses.obj", "1.0") == 2
+    assert _fit("plain_wp", dataset, tmp_path / "b", 2, "--model.config.losses.obj", "1.0") == 2
     assert "plain interface has no λ_obj" in capsys.readouterr().err
     assert (
         _fit(
@@ -141,7 +147,7 @@ def test_build_time_errors(dataset, tmp_path, capsys):
         == 2
     )
     assert "teacher export not found" in capsys.readouterr().err
-    assert _fit("wp_student", dataset, tmp_path / "d", 2, "--model.losses.wpd", "0.05") == 2
+    assert _fit("wp_student", dataset, tmp_path / "d", 2, "--model.config.losses.wpd", "0.05") == 2
     assert "provides no teacher targets" in capsys.readouterr().err
     assert _fit("const_vel", dataset, tmp_path / "e", 2) == 2
 

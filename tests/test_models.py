@@ -18,7 +18,7 @@ SMALL_PLAN = PlannerConfig(hidden=32, layers=1, heads=2, mlp_ratio=2.0, dropout=
 
 
 def cfg_for(config_id: str, **kw) -> ModelConfig:
-    m = render(config_id, "cpu")["model"]
+    m = render(config_id, "cpu")["model"]["config"]
     return ModelConfig(
         config_id=config_id,
         interface=m["interface"],
@@ -165,7 +165,7 @@ def test_topk_uses_the_models_own_scores_in_training_and_inference():
     hook = model.eta.register_forward_hook(lambda m, args, out: captured.update(z_dyn=out))
     from lit_modules.module import LadderModule
 
-    module = LadderModule.from_config(cfg_for("ru_sidecar"))
+    module = LadderModule(cfg_for("ru_sidecar"))
     module.model = model
     seen = []
     planner = model.planner.register_forward_hook(lambda m, a, out: seen.append(out[0].detach()))

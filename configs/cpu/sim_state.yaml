@@ -12,32 +12,33 @@ trainer:
   val_check_interval: 400
   check_val_every_n_epoch: null
 model:
-  config_id: sim_state
-  interface: sim_state
-  encoder:
-    backbone: mobilenetv3_small_050
-    pretrained_path: null
-  planner:
-    hidden: 128
-    layers: 2
-    heads: 4
-    mlp_ratio: 4.0
-    dropout: 0.1
-    slot_layers: 1
-  losses:
-    wp: 1.0
-    obj: 0.0
-    attr: 0.0
-    sel: 0.0
-    dyn: 0.0
-    fwd: 0.5
-    wpd: 0.0
-    final: 0.0
-    fwdT: 0.0
-    sel_rank: 0.0
-    scaled: false
-  n_slots: 16
-  k: 5
+  config:
+    config_id: sim_state
+    interface: sim_state
+    encoder:
+      backbone: mobilenetv3_small_050
+      pretrained_path: null
+    planner:
+      hidden: 128
+      layers: 2
+      heads: 4
+      mlp_ratio: 4.0
+      dropout: 0.1
+      slot_layers: 1
+    losses:
+      wp: 1.0
+      obj: 0.0
+      attr: 0.0
+      sel: 0.0
+      dyn: 0.0
+      fwd: 0.5
+      wpd: 0.0
+      final: 0.0
+      fwdT: 0.0
+      sel_rank: 0.0
+      scaled: false
+    n_slots: 16
+    k: 5
   lr: 0.0002
   weight_decay: 0.0001
   lr_schedule: constant
