@@ -31,6 +31,7 @@ import resource
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import torch
@@ -164,6 +165,63 @@ def real_batches(data: dict, mode: str, bench: dict, batch_size: int, device):
             yield batch, time.perf_counter() - t0
 
 
+def batch_sources(
+    cfg: ModelConfig, data: dict, modes, bench_root, b: int, device, warm_up
+) -> dict[str, Iterator]:
+    """One batch iterator per mode, each warmed up (the loader's start-up and whatever its
+    workers prefetched meanwhile are not timed)."""
+    sources = {}
+    for mode in modes:
+        if mode == "synthetic":
+            fixed = synthetic_batch(cfg, b, device)
+            sources[mode] = iter(lambda fixed=fixed: (fixed, 0.0), None)
+        else:
+            sources[mode] = real_batches(data, mode, bench_root, b, device)
+        for _ in range(2 + (data["num_workers"] * 2 if mode != "synthetic" else 0)):
+            warm_up(next(sources[mode])[0])
+    return sources
+
+
+def timed_rounds(sources: dict, step, steps: int, rounds: int, device) -> dict[str, list]:
+    """(seconds per step, seconds waited for data) of every round of every mode, the modes
+    interleaved round by round."""
+    sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
+    timings: dict[str, list[tuple[float, float]]] = {m: [] for m in sources}
+    for _ in range(rounds):
+        for mode, source in sources.items():
+            sync()
+            waited = 0.0
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                batch, wait = next(source)
+                waited += wait
+                step(batch)
+            sync()
+            timings[mode].append(((time.perf_counter() - t0) / steps, waited))
+    return timings
+
+
+def mode_result(common: dict, mode: str, timings: list, b: int, steps: int, workers: int) -> dict:
+    """The median round of one mode, with its achieved FLOP rate on a GPU."""
+    dt, waited = sorted(timings)[len(timings) // 2]
+    res = {
+        **common,
+        "mode": mode,
+        "num_workers": workers if mode != "synthetic" else 0,
+        "step_s": dt,
+        "samples_per_s": b / dt,
+        "rounds_samples_per_s": [round(b / t, 1) for t, _ in timings],
+        "data_wait_fraction": waited / (dt * steps),
+    }
+    if "tflops_per_step" in common:
+        res["achieved_tflops"] = res["tflops_per_step"] / dt
+        name = torch.cuda.get_device_name(0)
+        peak = next((v for k, v in BF16_PEAK_TFLOPS.items() if k in name), None)
+        if peak:
+            res["fraction_of_bf16_peak"] = res["achieved_tflops"] / peak
+    return res
+
+
 def bench(
     config_id: str,
     preset: str,
@@ -188,32 +246,14 @@ def bench(
     autocast = (
         (lambda: torch.autocast("cuda", dtype=torch.bfloat16)) if bf16 else contextlib.nullcontext
     )
-    sources = {}
-    for mode in modes:
-        if mode == "synthetic":
-            fixed = synthetic_batch(cfg, b, device)
-            sources[mode] = iter(lambda fixed=fixed: (fixed, 0.0), None)
-        else:
-            sources[mode] = real_batches(data, mode, bench_root, b, device)
-        # Warm-up: the loader's start-up and whatever its workers prefetched meanwhile.
-        for _ in range(2 + (data["num_workers"] * 2 if mode != "synthetic" else 0)):
-            batch, _ = next(sources[mode])
-            step_fn(model, cfg, opt, batch, autocast)()
-    sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
+
+    def step(batch: dict) -> None:
+        step_fn(model, cfg, opt, batch, autocast)()
+
+    sources = batch_sources(cfg, data, modes, bench_root, b, device, step)
     if device.type == "cuda":
         torch.cuda.reset_peak_memory_stats()
-    timings: dict[str, list[tuple[float, float]]] = {m: [] for m in modes}
-    for _ in range(rounds):
-        for mode in modes:
-            sync()
-            waited = 0.0
-            t0 = time.perf_counter()
-            for _ in range(steps):
-                batch, wait = next(sources[mode])
-                waited += wait
-                step_fn(model, cfg, opt, batch, autocast)()
-            sync()
-            timings[mode].append(((time.perf_counter() - t0) / steps, waited))
+    timings = timed_rounds(sources, step, steps, rounds, device)
     common = {
         "config": config_id,
         "preset": preset,
@@ -226,28 +266,11 @@ def bench(
     if device.type == "cuda":
         common["peak_mem_gib"] = torch.cuda.max_memory_allocated() / 2**30
         with FlopCounterMode(display=False) as counter:
-            step_fn(model, cfg, opt, batch, autocast)()
+            step(next(sources[modes[-1]])[0])
         common["tflops_per_step"] = counter.get_total_flops() / 1e12
-    results = []
-    for mode in modes:
-        dt, waited = sorted(timings[mode])[len(timings[mode]) // 2]
-        res = {
-            **common,
-            "mode": mode,
-            "num_workers": data["num_workers"] if mode != "synthetic" else 0,
-            "step_s": dt,
-            "samples_per_s": b / dt,
-            "rounds_samples_per_s": [round(b / t, 1) for t, _ in timings[mode]],
-            "data_wait_fraction": waited / (dt * steps),
-        }
-        if device.type == "cuda":
-            res["achieved_tflops"] = res["tflops_per_step"] / dt
-            name = torch.cuda.get_device_name(0)
-            peak = next((v for k, v in BF16_PEAK_TFLOPS.items() if k in name), None)
-            if peak:
-                res["fraction_of_bf16_peak"] = res["achieved_tflops"] / peak
-        results.append(res)
-    return results
+    return [
+        mode_result(common, mode, timings[mode], b, steps, data["num_workers"]) for mode in modes
+    ]
 
 
 def run_isolated(args, preset: str, cid: str, bench_root: dict | None) -> list[dict]:

@@ -176,6 +176,33 @@ class InfractionMonitor:
         return head is not None and prev.light_states.get(head.uid) == LightState.RED
 
 
+@dataclass
+class _Tally:
+    """What an episode has driven so far: route progress (plan index), the best of it, the
+    off-road part of it, the last time it moved on or waited at a red light."""
+
+    path: list[tuple[float, float]] = field(default_factory=list)
+    progress: int = 0
+    best: int = 0
+    anchor: tuple[float, int] = (0.0, 0)
+    off_road_m: float = 0.0
+    distance: float = 0.0
+    step: int = 0
+    elapsed: float = 0.0
+
+    def account(
+        self, plan: np.ndarray, state: EgoState, off_road: bool, elapsed: float, at_red: bool
+    ) -> None:
+        self.progress = _advance(plan, self.progress, state)
+        if self.progress > self.best and off_road:
+            self.off_road_m += self.progress - self.best
+        self.best = max(self.best, self.progress)
+        self.path.append((state.x, state.y))
+        self.elapsed = elapsed
+        if self.best - self.anchor[1] >= BLOCKED_PROGRESS_M or at_red:
+            self.anchor = (elapsed, self.best)
+
+
 @dataclass(frozen=True)
 class DriveLimits:
     max_seconds: float | None = None  # default: twice the expert's time plus 20 s
@@ -222,13 +249,11 @@ class ClosedLoopRunner(EpisodeRunner):
         monitor = InfractionMonitor(self.town, self.lane_map)
         state: EgoState | None = None
         prev: Frame | None = None
-        path, progress, best = [], 0, 0
-        anchor = (0.0, 0)  # (time, progress) of the last progress or red-light wait
-        off_road_m, distance, ending, step, elapsed = 0.0, 0.0, "timeout", 0, 0.0
+        tally = _Tally()
         t0 = libsumo.simulation.getTime()
         while True:
             frame = self.record()
-            if state is None or step <= self.limits.warm_frames:
+            if state is None or tally.step <= self.limits.warm_frames:
                 yaw_rate = (
                     0.0 if prev is None else wrap_angle(frame.ego.yaw - prev.ego.yaw) / STEP_S
                 )
@@ -238,27 +263,12 @@ class ClosedLoopRunner(EpisodeRunner):
             ego = _with_pose(frame.ego, state)
             frame.ego = ego
             off = monitor.check(frame, prev, ego)
-            progress = _advance(self.plan, progress, state)
-            if progress > best and off:
-                off_road_m += progress - best
-            best = max(best, progress)
-            path.append((state.x, state.y))
-            elapsed = frame.time - t0
-            if best - anchor[1] >= BLOCKED_PROGRESS_M or _waiting_at_red(frame):
-                anchor = (elapsed, best)
-            if best >= self.goal - COMPLETION_MARGIN_M:
-                ending = "completed"
+            tally.account(self.plan, state, off, frame.time - t0, _waiting_at_red(frame))
+            ending = self._ending(tally, state)
+            if ending is not None:
                 break
-            if np.hypot(*(self.plan[progress] - (state.x, state.y))) > ROUTE_DEVIATION_M:
-                ending = "route_deviation"
-                break
-            if elapsed - anchor[0] >= BLOCKED_S:
-                ending = "blocked"
-                break
-            if elapsed >= self.max_s:
-                break
-            obs = self._observe(step, elapsed, frame, state, planners)
-            if step < self.limits.warm_frames:
+            obs = self._observe(tally.step, tally.elapsed, frame, state, planners)
+            if tally.step < self.limits.warm_frames:
                 if hasattr(self.policy, "observe"):
                     self.policy.observe(obs)  # the model's history
                 libsumo.simulationStep()  # SUMO's expert drives the history frames
@@ -266,14 +276,29 @@ class ClosedLoopRunner(EpisodeRunner):
                 control = controller.step(self.policy.waypoints(obs), state.speed)
                 state = self._move(state, control, ego)
                 libsumo.simulationStep()
-            distance += float(np.hypot(state.x - path[-1][0], state.y - path[-1][1]))
-            prev, step = frame, step + 1
+            last = tally.path[-1]
+            tally.distance += float(np.hypot(state.x - last[0], state.y - last[1]))
+            prev, tally.step = frame, tally.step + 1
             if EGO_ID not in libsumo.vehicle.getIDList():
                 ending = "route_deviation"  # SUMO lost the ego (left the network)
                 break
-        driven = self.goal if ending == "completed" else min(best, self.goal)
-        completion = 100.0 * max(0.0, driven - off_road_m) / max(self.goal, 1.0)
-        infractions = monitor.infractions
+        return self._result(ending, tally, monitor.infractions)
+
+    def _ending(self, tally: _Tally, state: EgoState) -> str | None:
+        """Why the episode ends at this frame, or None while it goes on."""
+        if tally.best >= self.goal - COMPLETION_MARGIN_M:
+            return "completed"
+        if np.hypot(*(self.plan[tally.progress] - (state.x, state.y))) > ROUTE_DEVIATION_M:
+            return "route_deviation"
+        if tally.elapsed - tally.anchor[0] >= BLOCKED_S:
+            return "blocked"
+        if tally.elapsed >= self.max_s:
+            return "timeout"
+        return None
+
+    def _result(self, ending: str, tally: _Tally, infractions: list) -> RouteResult:
+        driven = self.goal if ending == "completed" else min(tally.best, self.goal)
+        completion = 100.0 * max(0.0, driven - tally.off_road_m) / max(self.goal, 1.0)
         return RouteResult(
             route="",
             ending=ending,
@@ -281,11 +306,11 @@ class ClosedLoopRunner(EpisodeRunner):
             penalty=penalty(infractions),
             score=round(driving_score(completion, infractions), 3),
             infractions=infractions,
-            duration_s=round(elapsed, 2),
-            distance_m=round(distance, 2),
-            off_road_m=round(off_road_m, 2),
-            steps=step,
-            path=np.asarray(path),
+            duration_s=round(tally.elapsed, 2),
+            distance_m=round(tally.distance, 2),
+            off_road_m=round(tally.off_road_m, 2),
+            steps=tally.step,
+            path=np.asarray(tally.path),
         )
 
     def _observe(self, step, elapsed, frame: Frame, state: EgoState, planners) -> Observation:
