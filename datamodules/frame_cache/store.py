@@ -24,7 +24,12 @@ from datamodules.files import atomic_directory
 from datamodules.images import frame_views_at, read_jpeg
 from datamodules.lmdrive.conventions import VIEWS
 from datamodules.lmdrive.reader import Route
-from datamodules.sidecar.generator import jpeg_ok, read_header, route_fingerprint
+from datamodules.sidecar.generator import (
+    header_identity,
+    jpeg_ok,
+    read_header,
+    route_fingerprint,
+)
 
 CACHE_DIR = "frame_cache"
 FRAMES = "frames.npy"
@@ -77,12 +82,8 @@ def cache_status(route: Route, key: CacheKey, cache_root: Path | None = None) ->
     """``ok``, ``missing``, ``stale`` (another filter or format version) or ``foreign``
     (built for other data)."""
     header = read_header(cache_dir(route.path, key, cache_root))
-    if header is None:
-        return "missing"
-    if header.get("route") != route.info.name or header.get("num_frames") != route.num_frames:
-        return "foreign"
-    if header.get("fingerprint") != route_fingerprint(route):
-        return "foreign"
+    if (identity := header_identity(header, route)) is not None:
+        return identity
     if header.get("key_hash") != key.hash:
         return "stale"
     return "ok"

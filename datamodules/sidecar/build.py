@@ -14,7 +14,6 @@ Rules for bad input (also in the README):
 from __future__ import annotations
 
 import json
-import time
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,8 +21,9 @@ from pathlib import Path
 from datamodules.constants import generator_hash
 from datamodules.errors import DataError
 from datamodules.files import atomic_write_text
-from datamodules.lmdrive.reader import Route, RouteInfo, list_routes
-from datamodules.parallel import Engine, map_jobs
+from datamodules.lmdrive.reader import RouteInfo, list_routes
+from datamodules.parallel import Engine
+from datamodules.route_builds import build_route, build_summary, run_route_builds
 from datamodules.sidecar.generator import build_route_labels, label_dir, label_status, read_header
 
 SUMMARY_FILE = "labels_summary.json"
@@ -37,24 +37,14 @@ class LabelJob:
 
 
 def _run(job: LabelJob) -> dict:
-    t0 = time.perf_counter()
-    try:
-        route = Route(job.info)
-        status = label_status(route, job.labels_root)
-        if status == "ok" and not job.force:
-            return {"route": job.info.name, "status": "skipped", "frames": route.num_frames}
-        header = build_route_labels(route, job.labels_root)
-    except DataError as exc:
-        return {"route": job.info.name, "status": "failed", "error": str(exc), "frames": 0}
-    return {
-        "route": job.info.name,
-        "status": "rebuilt" if status in ("stale", "foreign", "corrupt") else "built",
-        "was": status,
-        "frames": header["num_frames"],
-        "bad_images": header["bad_images"],
-        "stats": header["stats"],
-        "seconds": time.perf_counter() - t0,
-    }
+    row, header = build_route(
+        job.info,
+        job.force,
+        lambda route: label_status(route, job.labels_root),
+        lambda route: build_route_labels(route, job.labels_root),
+        (DataError,),
+    )
+    return {**row, "stats": header["stats"]} if header else row
 
 
 def build_labels(
@@ -67,49 +57,23 @@ def build_labels(
 ) -> dict:
     """Build (or bring up to date) the labels of every route under ``root``, with ``workers``
     local processes or as Ray tasks (``ray``: an address, ``auto`` or ``local``)."""
-    from tqdm import tqdm
-
     engine = Engine(workers, ray)
     routes = list_routes(root)
     if labels_root is not None:
         labels_root.mkdir(parents=True, exist_ok=True)
     jobs = [LabelJob(info, labels_root, force) for info in routes]
-    results: list[dict] = []
-    t0 = time.perf_counter()
-    bar = tqdm(total=len(jobs), desc="build-labels", unit="route", disable=not progress)
-    for res in map_jobs(_run, jobs, engine):
-        if "job" in res:  # a Ray task that failed twice
-            res = {"route": res.pop("job").info.name, **res, "frames": 0}
-        results.append(res)
-        bar.update(1)
-    bar.close()
-    seconds = time.perf_counter() - t0
-    results.sort(key=lambda r: r["route"])
-    status = Counter(r["status"] for r in results)
-    built = [r for r in results if r["status"] in ("built", "rebuilt")]
+    results, seconds = run_route_builds(_run, jobs, engine, "build-labels", progress)
     # Generator statistics over every labelled route, including those skipped as up to date.
     stats = Counter()
     for info in routes:
         header = read_header(label_dir(info.path, labels_root))
         if header and header.get("generator_hash") == generator_hash():
             stats.update(header["stats"])
-    built_frames = sum(r["frames"] for r in built)
     summary = {
         "root": str(root),
         "labels_root": str(labels_root) if labels_root else None,
         "generator_hash": generator_hash(),
-        "engine": engine.label,
-        "routes": len(results),
-        "status": dict(sorted(status.items())),
-        "frames_labelled": built_frames,
-        "seconds": round(seconds, 2),
-        "frames_per_second": round(built_frames / seconds, 1)
-        if seconds > 0 and built_frames
-        else 0.0,
-        "failed_routes": [
-            {"route": r["route"], "error": r["error"]} for r in results if r["status"] == "failed"
-        ],
-        "bad_images": sorted(p for r in built for p in r.get("bad_images", [])),
+        **build_summary(results, seconds, engine, "frames_labelled"),
         "coverage@5": round(stats["relevant_selected"] / stats["relevant"], 4)
         if stats["relevant"]
         else None,

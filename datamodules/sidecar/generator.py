@@ -417,6 +417,18 @@ def write_labels(folder: Path, arrays: dict[str, np.ndarray], header: dict) -> N
         (tmp / HEADER).write_text(json.dumps(header, indent=1))
 
 
+def header_identity(header: dict | None, route: Route) -> str | None:
+    """``missing`` (no header), ``foreign`` (a header written for other data) or None when
+    the header is this route's: the check every per-route output starts with."""
+    if header is None:
+        return "missing"
+    if header.get("route") != route.info.name or header.get("num_frames") != route.num_frames:
+        return "foreign"
+    if header.get("fingerprint") != route_fingerprint(route):
+        return "foreign"
+    return None
+
+
 def read_header(folder: Path) -> dict | None:
     path = folder / HEADER
     if not path.exists():
@@ -443,12 +455,8 @@ def label_status(route: Route, labels_root: Path | None = None) -> str:
     """``ok``, ``missing``, ``stale`` (other constants or code version), ``foreign``
     (built for other data) or ``corrupt`` (an array file damaged since)."""
     header = read_header(label_dir(route.path, labels_root))
-    if header is None:
-        return "missing"
-    if header.get("route") != route.info.name or header.get("num_frames") != route.num_frames:
-        return "foreign"
-    if header.get("fingerprint") != route_fingerprint(route):
-        return "foreign"
+    if (identity := header_identity(header, route)) is not None:
+        return identity
     if header.get("generator_hash") != generator_hash():
         return "stale"
     if unreadable_label_array(label_dir(route.path, labels_root)) is not None:
