@@ -20,6 +20,8 @@ import pyarrow.parquet as pq
 
 from datamodules.errors import UserError
 from lit_modules.drive import RESULTS as DRIVES
+from lit_modules.drive import SCENARIO_RESULTS as SCENARIO_DRIVES
+from lit_modules.drive.scenarios import ABILITIES
 from lit_modules.presets import ALL, BASELINE, CONTROL, PRIMARY
 from lit_modules.records import (
     DYN_COLUMNS,
@@ -35,6 +37,7 @@ from reports.closed_loop import (
     fde_score_correlation,
     load_drives,
     paired_scores,
+    scenario_table,
 )
 
 BOOTSTRAP_RESAMPLES = 10_000
@@ -593,15 +596,19 @@ def analyze(directory: Path | str, split: str = "test") -> dict:
         "generator": generator,
         "splits": _splits(a, split),
         "meta": _meta(a, split),
-        **closed_loop_results(a, Path(directory).parent / DRIVES),
+        **closed_loop_results(a, Path(directory).parent),
     }
 
 
-def closed_loop_results(a: Aligned, folder: Path) -> dict:
-    """The closed-loop section, when ``python -m lit_modules.drive`` wrote records there."""
+def closed_loop_results(a: Aligned, ladder: Path) -> dict:
+    """The closed-loop section, when ``python -m lit_modules.drive`` wrote records in the
+    ladder folder (whole routes, and the scenario suite when it was driven)."""
+    folder = ladder / DRIVES
     if not folder.is_dir() or not any(folder.glob("*.parquet")):
         return {}
     drives = load_drives(folder)
+    scenarios = ladder / SCENARIO_DRIVES
+    suite = scenario_table(load_drives(scenarios)) if any(scenarios.glob("*.parquet")) else []
     route_fde = {
         c: dict(
             zip(
@@ -622,6 +629,8 @@ def closed_loop_results(a: Aligned, folder: Path) -> dict:
             "table": closed_loop_table(drives),
             "paired_vs_control": paired_scores(drives, pairs, bootstrap_ci),
             "fde_score_spearman": fde_score_correlation(drives, route_fde),
+            "scenarios": suite,
+            "abilities": [a for a in ABILITIES if any(a in r["per_ability"] for r in suite)],
         }
     }
 

@@ -17,11 +17,18 @@ import yaml
 from jinja2 import Environment, FileSystemLoader, select_autoescape
 
 from datamodules.files import atomic_directory, atomic_write_text
+from lit_modules.drive import RESULTS as DRIVES
 from lit_modules.interfaces import get_interface
 from lit_modules.presets import ALL
 from reports.analysis import BASELINE, CONTROL, PRIMARY, load_records, route_means
-from reports.closed_loop import INFRACTION_KINDS
-from reports.figures import horizon_figure, route_delta_figure, sample_figure
+from reports.closed_loop import INFRACTION_KINDS, load_drives
+from reports.figures import (
+    horizon_figure,
+    infraction_figure,
+    route_delta_figure,
+    sample_figure,
+    trajectory_figure,
+)
 
 SUMMARY = "experiment.json"
 GATE_NAMES = {
@@ -33,6 +40,8 @@ GATE_NAMES = {
     "recall@5_own": "RU-sidecar Recall@5 (own top 5)",
 }
 GALLERY_SEED = 0
+TRAJECTORY_ROUTES = 3  # closed-loop routes drawn top-down (where the drivers differ most)
+SHOWN_DRIVERS = (PRIMARY, CONTROL, "expert_waypoints")
 
 
 def _env() -> Environment:
@@ -171,6 +180,7 @@ def build_report(
         horizon_figure(results["horizon_l2"], names, tmp / "figures" / "horizon_l2.png")
         route_delta_figure(_route_deltas(sets, results), names, tmp / "figures" / "route_delta.png")
         items = _gallery(sets, gallery_config, tmp, gallery)
+        media = _closed_loop_media(results, records_dir.parent / DRIVES, tmp, names)
         html = (
             _env()
             .get_template("experiment.html")
@@ -183,6 +193,7 @@ def build_report(
                 gallery=items,
                 gallery_config=names.get(gallery_config, gallery_config),
                 source=str(results_path),
+                closed_loop_media=media,
                 **_tables(results, names, configs),
             )
         )
@@ -192,6 +203,47 @@ def build_report(
         )
     write_index(out)
     return out / name / "index.html"
+
+
+def _closed_loop_media(results: dict, folder: Path, tmp: Path, names: dict) -> dict:
+    """The closed-loop figures: infractions per 100 km, and for the routes where the shown
+    drivers' scores differ most, top-down paths and (with ``--record-video``) front-view
+    videos, copied into the report."""
+    if not results.get("closed_loop"):
+        return {}
+    infraction_figure(
+        results["closed_loop"]["table"],
+        names,
+        INFRACTION_KINDS,
+        tmp / "figures" / "infractions.png",
+    )
+    media = {"infractions": "figures/infractions.png", "trajectories": [], "videos": []}
+    if not folder.is_dir():
+        return media
+    first: dict[str, tuple[str, dict]] = {}
+    for (config, seed), routes in sorted(load_drives(folder).items(), key=lambda kv: str(kv[0])):
+        first.setdefault(config, (config if seed is None else f"{config}_seed{seed}", routes))
+    shown = [c for c in SHOWN_DRIVERS if c in first] or sorted(first)[:2]
+    common = sorted(set.intersection(*(set(first[c][1]) for c in shown))) if shown else []
+
+    def spread(route: str) -> float:
+        scores = [first[c][1][route]["driving_score"] for c in shown]
+        return max(scores) - min(scores)
+
+    for i, route in enumerate(sorted(common, key=spread, reverse=True)[:TRAJECTORY_ROUTES]):
+        rows = {c: first[c][1][route] for c in shown}
+        src = f"figures/trajectory_{i}.png"
+        expert = next(iter(rows.values())).get("expert_path") or []
+        trajectory_figure(route, expert, rows, names, tmp / src)
+        media["trajectories"].append({"route": route, "src": src})
+        for c, row in rows.items():
+            video = folder / first[c][0] / row["video"] if row.get("video") else None
+            if video is not None and video.exists():
+                dst = f"videos/{first[c][0]}_{route}.webp"
+                (tmp / "videos").mkdir(exist_ok=True)
+                (tmp / dst).write_bytes(video.read_bytes())
+                media["videos"].append({"driver": names.get(c, c), "route": route, "src": dst})
+    return media
 
 
 def _tables(results: dict, names: dict, configs: list[str]) -> dict:

@@ -21,14 +21,65 @@ INFRACTION_KINDS = tuple(PENALTY)
 
 
 def load_drives(folder: Path) -> dict[tuple[str, int | None], dict[str, dict]]:
-    """``{(config, seed or None for references): {route: row}}`` from the Parquet records."""
+    """``{(config, seed or None for references): {route or scenario: row}}`` from the
+    Parquet records."""
     out = {}
     for path in sorted(Path(folder).glob("*.parquet")):
         m = DRIVER.match(path.stem)
         key = (m["config"], int(m["seed"])) if m else (path.stem, None)
         rows = pq.read_table(path).to_pylist()
-        out[key] = {r["route"]: {**r, "infractions": json.loads(r["infractions"])} for r in rows}
+        out[key] = {
+            r.get("scenario") or r["route"]: {**r, "infractions": json.loads(r["infractions"])}
+            for r in rows
+        }
     return out
+
+
+def _by_config(drives: dict) -> dict[str, list[dict[str, dict]]]:
+    """Each driver's runs (one per seed), in the ladder's order, references last."""
+    by_config: dict[str, list[dict[str, dict]]] = {}
+    for (config, _seed), routes in sorted(drives.items(), key=lambda kv: str(kv[0])):
+        by_config.setdefault(config, []).append(routes)
+    order = [c for c in ALL if c in by_config] + sorted(c for c in by_config if c not in ALL)
+    return {c: by_config[c] for c in order}
+
+
+def _mean_std(values: list[float]) -> tuple[float, float | None]:
+    return float(np.mean(values)), (float(np.std(values, ddof=1)) if len(values) > 1 else None)
+
+
+def scenario_table(drives: dict) -> list[dict]:
+    """The scenario suite per driver: success rate (completed with no infraction) over
+    every scenario and per ability, each a mean over seeds (± std), and the driving score."""
+    table = []
+    for config, runs in _by_config(drives).items():
+        success, std = _mean_std([np.mean([r["success"] for r in run.values()]) for run in runs])
+        score, score_std = _mean_std(
+            [np.mean([r["driving_score"] for r in run.values()]) for run in runs]
+        )
+        abilities = sorted({r["ability"] for run in runs for r in run.values()})
+        per_ability = {}
+        for ability in abilities:
+            rates = [
+                np.mean([r["success"] for r in run.values() if r["ability"] == ability])
+                for run in runs
+                if any(r["ability"] == ability for r in run.values())
+            ]
+            n = sum(r["ability"] == ability for r in runs[0].values())
+            per_ability[ability] = {"success": float(np.mean(rates)), "scenarios": n}
+        table.append(
+            {
+                "config": config,
+                "seeds": len(runs),
+                "scenarios": len(runs[0]),
+                "success": success,
+                "success_std": std,
+                "driving_score": score,
+                "driving_score_std": score_std,
+                "per_ability": per_ability,
+            }
+        )
+    return table
 
 
 def _spearman(a: np.ndarray, b: np.ndarray) -> float | None:
@@ -44,15 +95,14 @@ def _spearman(a: np.ndarray, b: np.ndarray) -> float | None:
 
 def closed_loop_table(drives: dict) -> list[dict]:
     """One row per driver: means over routes, then mean ± std over seeds."""
-    by_config: dict[str, list[dict[str, dict]]] = {}
-    for (config, _seed), routes in sorted(drives.items(), key=lambda kv: str(kv[0])):
-        by_config.setdefault(config, []).append(routes)
-    order = [c for c in ALL if c in by_config] + sorted(c for c in by_config if c not in ALL)
     table = []
-    for config in order:
-        runs = by_config[config]
-        ds = [np.mean([r["driving_score"] for r in run.values()]) for run in runs]
-        rc = [np.mean([r["route_completion"] for r in run.values()]) for run in runs]
+    for config, runs in _by_config(drives).items():
+        ds, ds_std = _mean_std(
+            [np.mean([r["driving_score"] for r in run.values()]) for run in runs]
+        )
+        rc, rc_std = _mean_std(
+            [np.mean([r["route_completion"] for r in run.values()]) for run in runs]
+        )
         km = sum(r["distance_m"] for run in runs for r in run.values()) / 1000.0
         counts = Counter(i["kind"] for run in runs for r in run.values() for i in r["infractions"])
         table.append(
@@ -60,10 +110,10 @@ def closed_loop_table(drives: dict) -> list[dict]:
                 "config": config,
                 "seeds": len(runs),
                 "routes": len(runs[0]),
-                "driving_score": float(np.mean(ds)),
-                "driving_score_std": float(np.std(ds, ddof=1)) if len(ds) > 1 else None,
-                "route_completion": float(np.mean(rc)),
-                "route_completion_std": float(np.std(rc, ddof=1)) if len(rc) > 1 else None,
+                "driving_score": ds,
+                "driving_score_std": ds_std,
+                "route_completion": rc,
+                "route_completion_std": rc_std,
                 "completed": float(
                     np.mean([r["ending"] == "completed" for run in runs for r in run.values()])
                 ),

@@ -119,3 +119,42 @@ def sample_figure(
     ax.legend(fontsize=7, loc="lower right")
     fig.suptitle(title, fontsize=9)
     _save(fig, path)
+
+
+def infraction_figure(table: list[dict], names: dict[str, str], kinds, path: Path) -> None:
+    """Infractions per 100 km of every closed-loop driver, one bar group per kind."""
+    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    width = 0.8 / max(1, len(table))
+    x = np.arange(len(kinds))
+    for i, row in enumerate(table):
+        values = [row["per_100km"].get(k) or 0.0 for k in kinds]
+        ax.bar(x + i * width, values, width, label=names.get(row["config"], row["config"]))
+    ax.set_xticks(x + 0.4 - width / 2, [k.replace("_", " ") for k in kinds], fontsize=8)
+    ax.set_ylabel("per 100 km")
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    _save(fig, path)
+
+
+def trajectory_figure(
+    route: str, expert_path: list, drives: dict[str, dict], names: dict[str, str], path: Path
+) -> None:
+    """Top-down paths of one route: the logged expert against each driver, with a marker
+    at every infraction."""
+    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    ex = np.asarray(expert_path, dtype=float)
+    if len(ex):
+        ax.plot(ex[:, 0], ex[:, 1], color="0.55", lw=4, alpha=0.6, label="logged expert")
+    for driver, row in drives.items():
+        p = np.asarray(row["path"], dtype=float)
+        (line,) = ax.plot(p[:, 0], p[:, 1], lw=1.4, label=f"{names.get(driver, driver)}")
+        for inf in row["infractions"]:
+            ax.plot(inf["x"], inf["y"], "x", color=line.get_color(), ms=9, mew=2)
+            ax.annotate(inf["kind"].replace("_", " "), (inf["x"], inf["y"]), fontsize=6)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_title(route, fontsize=8)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    _save(fig, path)

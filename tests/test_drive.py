@@ -4,7 +4,9 @@ the logged expert's waypoints, by a policy that never moves and by a trained mod
 
 from __future__ import annotations
 
+import json
 import math
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -199,7 +201,7 @@ def test_routes_the_simulator_did_not_make_are_refused(ladder):
     assert drive_cli.main(["--reference", "nope", "--data", str(root), "--out", "x"]) == 2
 
 
-def _row(route, score, completion, ending="completed", infractions=(), km=1.0) -> dict:
+def _row(route, score, completion, ending="completed", infractions=(), km=1.0, **extra) -> dict:
     return {
         "route": route,
         "town": "town01",
@@ -215,8 +217,16 @@ def _row(route, score, completion, ending="completed", infractions=(), km=1.0) -
         "infractions": [
             {"kind": k, "time_s": 1.0, "x": 0, "y": 0, "other": ""} for k in infractions
         ],
-        "path": [[0.0, 0.0]],
+        "path": [[0.0, 0.0], [5.0, 1.0]],
+        "expert_path": [[0.0, 0.0], [5.0, 0.0]],
+        **extra,
     }
+
+
+def _scenario(route, ability, success) -> dict:
+    ending = "completed" if success else "blocked"
+    row = _row(route, 100.0 if success else 20.0, 100.0 if success else 20.0, ending)
+    return row | {"scenario": f"{route}@{ability}", "ability": ability, "success": success}
 
 
 def test_closed_loop_analysis_by_hand(tmp_path):
@@ -272,3 +282,119 @@ def test_closed_loop_analysis_by_hand(tmp_path):
     assert p["ci_low"] == pytest.approx(-10.0) and p["ci_high"] == pytest.approx(30.0)
     rho = fde_score_correlation(drives, {"ru_sidecar": {"a": 1.0, "b": 2.0}})
     assert rho == {"ru_sidecar": None}  # under three routes: no correlation
+
+
+def _write_log(route: Path, frames: list[tuple[dict, dict]]) -> None:
+    for folder in ("measurements", "sim_state"):
+        (route / folder).mkdir(parents=True)
+    for i, (m, sim) in enumerate(frames):
+        (route / "measurements" / f"{i:04d}.json").write_text(json.dumps(m))
+        (route / "sim_state" / f"{i:04d}.json").write_text(json.dumps(sim))
+
+
+def test_scenarios_start_before_each_abilitys_first_usable_interaction(tmp_path):
+    from lit_modules.drive.scenarios import find_scenarios
+
+    def frame(i: int) -> tuple[dict, dict]:
+        m = {
+            "x": float(i),  # 1 m per frame: frame i has driven i metres
+            "y": 0.0,
+            "command": 1 if i >= 112 else 4,
+            "is_junction": i >= 112 or 40 <= i < 45,  # the early junction goes straight
+            "is_red_light_present": [7] if 50 <= i < 60 or 100 <= i < 110 else [],
+            "is_pedestrian_present": [9] if 25 <= i < 30 or 80 <= i < 90 else [],
+            "is_bike_present": [],
+        }
+        braking = 105 <= i < 110
+        sim = {"leader_kind": "vehicle" if i >= 100 else None, "accel": -3.0 if braking else 0.0}
+        return m, sim
+
+    route = tmp_path / "route"
+    _write_log(route, [frame(i) for i in range(120)])
+    found = {s.ability: s for s in find_scenarios(route, warm_frames=10)}
+    # Takeover 3 s (30 frames) before the onset; at most 100 m; 119 m logged in all.
+    assert found["red_light"].onset == 50 and found["red_light"].handover == 20
+    assert found["red_light"].length_m == pytest.approx(99.0)
+    # The first pedestrian (frame 25) leaves no history before its takeover: the next one.
+    assert found["pedestrian_crossing"].handover == 50
+    assert found["pedestrian_crossing"].length_m == pytest.approx(69.0)
+    assert found["braking_lead"].onset == 105 and found["braking_lead"].length_m == 44.0
+    # The left turn at frame 112 leaves 119 - 82 = 37 m >= 30 m.
+    assert found["unprotected_turn"].handover == 82
+    assert "cyclist_ahead" not in found and found["red_light"].name == "route@red_light"
+    (route / "sim_state" / "0003.json").unlink()
+    with pytest.raises(DataError, match="120 measurements and 119 sim_state"):
+        find_scenarios(route, warm_frames=10)
+
+
+def test_a_scenario_replays_the_log_then_is_scored_from_its_start(tiny_route):
+    from lit_modules.drive.policies import LoggedExpertPolicy, StopPolicy
+    from lit_modules.drive.routes import drive
+    from lit_modules.drive.scenarios import find_scenarios
+
+    setting, expert = tiny_route
+    scenario = find_scenarios(setting.path, warm_frames=5)[0]
+    start = scenario.handover - 5
+    limits = DriveLimits(warm_frames=5, start_frame=start, length_m=scenario.length_m)
+    result = drive(setting, expert, LoggedExpertPolicy(expert), limits)
+    assert result.ending == "completed" and result.completion == 100.0 and not result.infractions
+    # The drive starts where the logged expert was at the start frame, and is short.
+    first = expert.frames[start].ego
+    assert np.hypot(result.path[0][0] - first.x, result.path[0][1] - first.y) < 1e-6
+    assert result.steps < len(expert.frames) - start
+    logged = np.array([(f.ego.x, f.ego.y) for f in expert.frames[start:]])
+    rest = float(np.hypot(*np.diff(logged, axis=0).T).sum())
+    # Scored to within the completion margin of length_m metres along the route plan.
+    assert scenario.length_m - 8.0 < result.distance_m < rest
+    stopped = drive(setting, expert, StopPolicy(), limits)
+    assert stopped.ending in ("blocked", "timeout") and stopped.completion < 50.0
+
+
+def test_the_report_shows_the_scenario_suite_paths_and_videos(ladder, tmp_path):
+    from PIL import Image
+
+    from reports.__main__ import main as reports_main
+    from reports.build import build_report
+
+    _, out, rc = ladder
+    assert rc == 0
+    lad = tmp_path / "ladder"
+    shutil.copytree(out / "records", lad / "records")
+    routes = lad / "closed_loop"
+    crash = {"kind": "collision_vehicle", "time_s": 1.0, "x": 4.0, "y": 1.0, "other": "v1"}
+    ru = [_row("a", 60.0, 100.0, video="a.webp"), _row("b", 80.0, 80.0, "blocked")]
+    ru[0]["infractions"] = [crash]
+    drive_cli.write_records(routes, "ru_sidecar_seed0", {}, ru)
+    drive_cli.write_records(
+        routes, "expert_waypoints", {}, [_row("a", 100.0, 100.0), _row("b", 100.0, 100.0)]
+    )
+    frames = [Image.new("RGB", (32, 24), (10 * i, 0, 0)) for i in range(4)]
+    (routes / "ru_sidecar_seed0").mkdir(exist_ok=True)
+    drive_cli.write_webp(frames, routes / "ru_sidecar_seed0" / "a.webp")
+    suite = lad / "closed_loop_scenarios"
+    seed0 = [_scenario("a", "red_light", True), _scenario("a", "braking_lead", False)]
+    seed1 = [_scenario("a", "red_light", False), _scenario("a", "braking_lead", False)]
+    drive_cli.write_records(
+        suite, "ru_sidecar_seed0", {}, [*seed0, _scenario("b", "red_light", True)]
+    )
+    drive_cli.write_records(
+        suite, "ru_sidecar_seed1", {}, [*seed1, _scenario("b", "red_light", True)]
+    )
+    results = lad / "results.json"
+    assert reports_main(["analyze", "--records", str(lad / "records"), "--out", str(results)]) == 0
+    closed = json.loads(results.read_text())["closed_loop"]
+    (ru_suite,) = [r for r in closed["scenarios"] if r["config"] == "ru_sidecar"]
+    # Seeds: 2 of 3 and 1 of 3 scenarios succeed; red lights 2 of 2 and 1 of 2.
+    assert ru_suite["success"] == pytest.approx(0.5) and ru_suite["scenarios"] == 3
+    assert ru_suite["success_std"] == pytest.approx(np.std([2 / 3, 1 / 3], ddof=1))
+    assert ru_suite["per_ability"]["red_light"] == {"success": 0.75, "scenarios": 2}
+    assert ru_suite["per_ability"]["braking_lead"]["success"] == 0.0
+    assert closed["abilities"] == ["braking_lead", "red_light"]
+    page = build_report(results, lad / "records", tmp_path / "site", gallery=1, name="cl")
+    html = page.read_text()
+    assert 'id="scenario-table"' in html and 'id="infraction-figure"' in html
+    assert (page.parent / "figures" / "infractions.png").exists()
+    # Route a first: the drivers differ most there (60 against 100).
+    assert "figures/trajectory_0.png" in html and "a: the logged expert" in html
+    video = page.parent / "videos" / "ru_sidecar_seed0_a.webp"
+    assert video.exists() and Image.open(video).n_frames == 4

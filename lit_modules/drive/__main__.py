@@ -1,13 +1,17 @@
 """``python -m lit_modules.drive --ckpt PATH [--ckpt PATH ...] --data ROOT --split test --out DIR
-[--reference expert_waypoints const_vel] [--routes N] [--max-seconds S] [--workers W]``:
-closed-loop driving of the split's routes (the route-disjoint split the checkpoint's run
-used) by every checkpoint and reference.
+[--reference expert_waypoints const_vel] [--suite routes scenarios] [--routes N]
+[--max-seconds S] [--workers W] [--record-video]``: closed-loop driving of the split's
+routes (the route-disjoint split the checkpoint's run used) by every checkpoint and
+reference, over the whole routes and over the short scenario suite cut from them
+(``scenarios.py``).
 
-Each (driver, route) result is written atomically to ``DIR/closed_loop/<driver>/<route>.json``
-as soon as it is driven, so an interrupted run resumes where it stopped; at the end
-``DIR/closed_loop/<driver>.parquet`` holds one row per route (driving score, route
-completion, penalty, ending, every infraction with its time and place, the driven path)
-with the driver's config and provenance in its metadata.
+Each (driver, route or scenario) result is written atomically to
+``DIR/<suite folder>/<driver>/<name>.json`` as soon as it is driven, so an interrupted run
+resumes where it stopped; at the end ``DIR/<suite folder>/<driver>.parquet`` holds one row
+per route or scenario (driving score, route completion, penalty, ending, every infraction
+with its time and place, the driven and the logged path; for scenarios the ability and
+success) with the driver's config and provenance in its metadata. ``--record-video`` also
+writes each model drive's front view as an animated WebP beside its JSON row.
 """
 
 from __future__ import annotations
@@ -15,9 +19,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
+import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
@@ -25,13 +30,16 @@ from datamodules.constants import HISTORY_STRIDE
 from datamodules.errors import command
 from datamodules.files import atomic_write, atomic_write_text
 from datamodules.parallel import Engine, map_jobs
+from datamodules.sim.episode import STEP_S
 from lit_modules.checkpoint import run_datamodule
 from lit_modules.config import ConfigError
-from lit_modules.drive import RESULTS
-from lit_modules.drive.episode import DriveLimits
+from lit_modules.drive import SUITES
+from lit_modules.drive.episode import DriveLimits, RouteResult
+from lit_modules.drive.scenarios import Scenario, find_scenarios
 from lit_modules.provenance import provenance
 
 REFERENCES = ("expert_waypoints", "const_vel", "stop")
+VIDEO_EVERY = 2  # steps per video frame (5 frames per second)
 
 
 @dataclass(frozen=True)
@@ -40,6 +48,7 @@ class DriveJob:
     driver: str  # a checkpoint path or a reference name
     limits: DriveLimits
     out: Path  # where this (driver, route) result goes
+    scenario: Scenario | None = None
 
 
 def _policy(driver: str, setting, expert):
@@ -67,10 +76,30 @@ def drive_job(job: DriveJob) -> dict:
     setting = route_setting(job.route, render=model)
     expert = expert_episode(setting)
     result = drive(setting, expert, _policy(job.driver, setting, expert), job.limits)
+    logged = [(f.ego.x, f.ego.y) for f in expert.frames[job.limits.start_frame :]]
+    row = result_row(result, setting.meta, logged, job.scenario)
+    if result.video:
+        video = job.out.with_suffix(".webp")
+        atomic_write(video, lambda tmp: write_webp(result.video, tmp))
+        row["video"] = video.name
+    atomic_write_text(job.out, json.dumps(row))
+    return row
+
+
+def write_webp(frames: list, path: Path) -> None:
+    """An animated WebP of the front views (Pillow's encoder), at the video frame rate."""
+    ms = round(1000 * VIDEO_EVERY * STEP_S)
+    frames[0].save(
+        path, format="WEBP", save_all=True, append_images=frames[1:], duration=ms, quality=70
+    )
+
+
+def result_row(result: RouteResult, meta: dict, logged: list, scenario: Scenario | None) -> dict:
+    """One drive's record row (a scenario's adds its ability, takeover and success)."""
     row = {
         "route": result.route,
-        "town": setting.meta["town"],
-        "weather": setting.meta["weather_id"],
+        "town": meta["town"],
+        "weather": meta["weather_id"],
         "ending": result.ending,
         "driving_score": result.score,
         "route_completion": result.completion,
@@ -81,8 +110,16 @@ def drive_job(job: DriveJob) -> dict:
         "steps": result.steps,
         "infractions": [i.to_dict() for i in result.infractions],
         "path": result.path.round(2).tolist(),
+        "expert_path": np.asarray(logged).round(2).tolist(),
     }
-    atomic_write_text(job.out, json.dumps(row))
+    if scenario is not None:
+        row |= {
+            "scenario": scenario.name,
+            "ability": scenario.ability,
+            "onset": scenario.onset,
+            "handover": scenario.handover,
+            "success": result.ending == "completed" and not result.infractions,
+        }
     return row
 
 
@@ -114,16 +151,23 @@ def split_route_paths(run_config: dict | None, data: Path, split: str) -> list[P
 
 
 def write_records(folder: Path, name: str, meta: dict, rows: list[dict]) -> Path:
-    rows = sorted(rows, key=lambda r: r["route"])
+    rows = sorted(rows, key=lambda r: r.get("scenario", r["route"]))
+    paths = ("path", "expert_path")
     table = pa.table(
         {
-            **{k: [r[k] for r in rows] for k in rows[0] if k not in ("infractions", "path")},
+            **{
+                k: [r.get(k) for r in rows]
+                for k in rows[0]
+                if k not in ("infractions", *paths, "video")
+            },
             "infractions": [json.dumps(r["infractions"]) for r in rows],
-            "path": [r["path"] for r in rows],
+            **{k: [r.get(k) for r in rows] for k in paths},
+            "video": [r.get("video") for r in rows],
         }
     )
     meta = {**meta, "driver": name, "drive_provenance": json.dumps(provenance())}
     table = table.replace_schema_metadata({k: str(v) for k, v in meta.items()})
+    folder.mkdir(parents=True, exist_ok=True)
     target = folder / f"{name}.parquet"
     atomic_write(target, lambda tmp: pq.write_table(table, tmp))
     return target
@@ -140,6 +184,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--routes", type=int, help="drive only the first N routes of the split")
     p.add_argument("--max-seconds", type=float, help="time limit per route")
     p.add_argument("--workers", type=int, default=1)
+    p.add_argument(
+        "--suite", nargs="+", choices=tuple(SUITES), default=list(SUITES), help="what to drive"
+    )
+    p.add_argument(
+        "--record-video", action="store_true", help="an animated WebP of each model drive"
+    )
     args = p.parse_args(argv)
     unknown = [r for r in args.reference if r not in REFERENCES]
     if unknown:
@@ -155,34 +205,54 @@ def main(argv: list[str] | None = None) -> int:
     routes = split_route_paths(models[0].run_config if models else None, args.data, args.split)
     routes = routes[: args.routes] if args.routes else routes
     history = max([m.history for m in models], default=1)
-    limits = DriveLimits(args.max_seconds, HISTORY_STRIDE * (history - 1))
-    folder = args.out / RESULTS
+    warm = HISTORY_STRIDE * (history - 1)
+    limits = DriveLimits(args.max_seconds, warm, video_every=VIDEO_EVERY * args.record_video)
+    units = {"routes": [(r, r.name, None) for r in routes]}
+    if "scenarios" in args.suite:
+        found = [s for r in routes for s in find_scenarios(r, warm)]
+        units["scenarios"] = [(s.route, s.name, s) for s in found]
+    for suite in args.suite:
+        if suite in units:
+            drive_suite(suite, units[suite], drivers, described, limits, args)
+    return 0
+
+
+def drive_suite(suite: str, units: list, drivers: list, described: dict, limits, args) -> None:
+    """Drive every (driver, route or scenario) not yet on disk, then write the records."""
+    folder = args.out / SUITES[suite]
     jobs = []
     for driver in drivers:
         name = described[driver][0]
-        for route in routes:
-            target = folder / name / f"{route.name}.json"
+        own = limits if driver not in REFERENCES else replace(limits, video_every=0)
+        for route, unit, scenario in units:
+            target = folder / name / f"{unit}.json"
             if not target.exists():
                 target.parent.mkdir(parents=True, exist_ok=True)
-                jobs.append(DriveJob(route, driver, limits, target))
-    print(f"{len(drivers)} drivers x {len(routes)} {args.split} routes; {len(jobs)} to drive")
+                job_limits = own
+                if scenario is not None:
+                    start = scenario.handover - limits.warm_frames
+                    job_limits = replace(own, start_frame=start, length_m=scenario.length_m)
+                jobs.append(DriveJob(route, driver, job_limits, target, scenario))
+    print(f"{suite}: {len(drivers)} drivers x {len(units)}; {len(jobs)} to drive")
     for row in map_jobs(drive_job, jobs, Engine(args.workers)):
-        print(f"{row['route']}: {row['ending']}, score {row['driving_score']:.1f}")
+        print(
+            f"{row.get('scenario', row['route'])}: {row['ending']}, score {row['driving_score']:.1f}"
+        )
     for driver in drivers:
         name, meta = described[driver]
         rows = [
             json.loads(path.read_text())
-            for route in routes
-            if (path := folder / name / f"{route.name}.json").exists()
+            for _, unit, _ in units
+            if (path := folder / name / f"{unit}.json").exists()
         ]
         if rows:
             records = write_records(folder, name, meta, rows)
             mean = sum(r["driving_score"] for r in rows) / len(rows)
             done = sum(r["ending"] == "completed" for r in rows)
-            print(
-                f"{name}: driving score {mean:.1f} over {len(rows)} routes, "
-                f"{done} completed; {records}"
-            )
+            line = f"{name} ({suite}): driving score {mean:.1f} over {len(rows)}, {done} completed"
+            if suite == "scenarios":
+                line += f", success {sum(r['success'] for r in rows)}/{len(rows)}"
+            print(f"{line}; {records}")
     return 0
 
 

@@ -91,6 +91,7 @@ class RouteResult:
     off_road_m: float
     steps: int
     path: np.ndarray = field(repr=False)  # [steps, 2] ego centres, SUMO frame
+    video: list[Image.Image] = field(default_factory=list, repr=False)  # front views
 
 
 def to_ego(points: np.ndarray, state: EgoState) -> np.ndarray:
@@ -205,8 +206,21 @@ class _Tally:
 
 @dataclass(frozen=True)
 class DriveLimits:
+    """Where an episode starts and ends. A scenario (``start_frame`` > 0) replays the logged
+    expert in SUMO up to ``start_frame`` unscored and unrendered, so traffic and route
+    planners are exactly where the recording had them, then is scored over ``length_m``
+    metres of the route from there."""
+
     max_seconds: float | None = None  # default: twice the expert's time plus 20 s
     warm_frames: int = 0  # frames SUMO drives before the policy (the model's history)
+    start_frame: int = 0  # the first scored frame
+    length_m: float | None = None  # route metres to drive from the start (None: to its end)
+    video_every: int = 0  # keep the front view every n-th policy step (0: no video)
+
+    @property
+    def handover(self) -> int:
+        """The first frame the policy controls."""
+        return self.start_frame + self.warm_frames
 
 
 class ClosedLoopRunner(EpisodeRunner):
@@ -229,10 +243,16 @@ class ClosedLoopRunner(EpisodeRunner):
         self.renderer, self.weather, self.limits = renderer, weather, limits
         self.lights = {h.uid: h for h in town.lights}
         self.plan = expert.plan.points
-        self.goal = _progress_of(self.plan, [(f.ego.x, f.ego.y) for f in expert.frames])
-        expert_s = len(expert.frames) * STEP_S
-        self.max_s = limits.max_seconds or 2.0 * expert_s + 20.0
-        self.last: RouteResult | None = None
+        points = [(f.ego.x, f.ego.y) for f in expert.frames]
+        start = limits.start_frame
+        self.origin = _progress_of(self.plan, points[: start + 1]) if start else 0
+        self.goal = _progress_of(self.plan, points)
+        expert_frames = len(points) - start
+        if limits.length_m is not None:
+            self.goal = min(self.goal, self.origin + int(limits.length_m))
+            expert_frames = _frames_to(self.plan, points[start:], self.origin, self.goal)
+        self.max_s = limits.max_seconds or 2.0 * expert_frames * STEP_S + 20.0
+        self.video: list[Image.Image] = []
 
     def run(self) -> RouteResult:  # type: ignore[override]
         self._start()
@@ -248,12 +268,18 @@ class ClosedLoopRunner(EpisodeRunner):
         controller = WaypointController()
         monitor = InfractionMonitor(self.town, self.lane_map)
         state: EgoState | None = None
-        prev: Frame | None = None
-        tally = _Tally()
+        prev = self._replay_prefix(planners)
+        handover = self.limits.handover
+        tally = _Tally(
+            progress=self.origin,
+            best=self.origin,
+            anchor=(0.0, self.origin),
+            step=self.limits.start_frame,
+        )
         t0 = libsumo.simulation.getTime()
         while True:
             frame = self.record()
-            if state is None or tally.step <= self.limits.warm_frames:
+            if state is None or tally.step <= handover:
                 yaw_rate = (
                     0.0 if prev is None else wrap_angle(frame.ego.yaw - prev.ego.yaw) / STEP_S
                 )
@@ -268,7 +294,7 @@ class ClosedLoopRunner(EpisodeRunner):
             if ending is not None:
                 break
             obs = self._observe(tally.step, tally.elapsed, frame, state, planners)
-            if tally.step < self.limits.warm_frames:
+            if tally.step < handover:
                 if hasattr(self.policy, "observe"):
                     self.policy.observe(obs)  # the model's history
                 libsumo.simulationStep()  # SUMO's expert drives the history frames
@@ -284,6 +310,15 @@ class ClosedLoopRunner(EpisodeRunner):
                 break
         return self._result(ending, tally, monitor.infractions)
 
+    def _replay_prefix(self, planners: ExpertPlanners) -> Frame | None:
+        """SUMO's expert drives up to the scenario's start; the route planners follow it."""
+        frame = None
+        for _ in range(self.limits.start_frame):
+            frame = self.record()
+            planners.step(np.array([frame.ego.x, frame.ego.y]))
+            libsumo.simulationStep()
+        return frame
+
     def _ending(self, tally: _Tally, state: EgoState) -> str | None:
         """Why the episode ends at this frame, or None while it goes on."""
         if tally.best >= self.goal - COMPLETION_MARGIN_M:
@@ -298,7 +333,11 @@ class ClosedLoopRunner(EpisodeRunner):
 
     def _result(self, ending: str, tally: _Tally, infractions: list) -> RouteResult:
         driven = self.goal if ending == "completed" else min(tally.best, self.goal)
-        completion = 100.0 * max(0.0, driven - tally.off_road_m) / max(self.goal, 1.0)
+        completion = (
+            100.0
+            * max(0.0, driven - self.origin - tally.off_road_m)
+            / max(self.goal - self.origin, 1.0)
+        )
         return RouteResult(
             route="",
             ending=ending,
@@ -309,8 +348,9 @@ class ClosedLoopRunner(EpisodeRunner):
             duration_s=round(tally.elapsed, 2),
             distance_m=round(tally.distance, 2),
             off_road_m=round(tally.off_road_m, 2),
-            steps=tally.step,
+            steps=tally.step - self.limits.start_frame,
             path=np.asarray(tally.path),
+            video=self.video,
         )
 
     def _observe(self, step, elapsed, frame: Frame, state: EgoState, planners) -> Observation:
@@ -323,6 +363,9 @@ class ClosedLoopRunner(EpisodeRunner):
             ).rgb
             h = rgb.shape[0] // 4
             views = [Image.fromarray(rgb[i * h : (i + 1) * h]) for i in range(4)]
+            every = self.limits.video_every
+            if every and step >= self.limits.handover and step % every == 0:
+                self.video.append(views[0])
         return Observation(
             step=step,
             time_s=elapsed,
@@ -369,6 +412,16 @@ def _progress_of(plan: np.ndarray, points: list[tuple[float, float]]) -> int:
     for x, y in points:
         progress = _advance(plan, progress, EgoState(x, y, 0.0, 0.0))
     return progress
+
+
+def _frames_to(plan: np.ndarray, points: list[tuple[float, float]], origin: int, goal: int) -> int:
+    """How many of ``points`` (the logged expert from a start) it takes to reach ``goal``."""
+    progress = origin
+    for i, (x, y) in enumerate(points):
+        progress = _advance(plan, progress, EgoState(x, y, 0.0, 0.0))
+        if progress >= goal - COMPLETION_MARGIN_M:
+            return i + 1
+    return len(points)
 
 
 def _waiting_at_red(frame: Frame) -> bool:
