@@ -14,7 +14,11 @@ from pathlib import Path
 
 
 class UserError(Exception):
-    """A problem the user can fix; the message says what and how."""
+    """A problem the user can fix; the message says what and how (``fix``, when given,
+    on its own line)."""
+
+    def __init__(self, problem: str, fix: str | None = None) -> None:
+        super().__init__(problem if fix is None else f"{problem}\n  fix: {fix}")
 
 
 class DataError(UserError, RuntimeError):

@@ -1,5 +1,6 @@
-"""``python -m reports analyze --records DIR --out results.json`` and
-``python -m reports build --results results.json --records DIR --out DIR``."""
+"""``python -m reports analyze --records DIR --out results.json``,
+``python -m reports build --results results.json --records DIR --out DIR`` and
+``python -m reports publish --ladder DIR --out results/<name>``."""
 
 from __future__ import annotations
 
@@ -24,11 +25,25 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--records", type=Path, required=True)
     b.add_argument("--out", type=Path, required=True)
     b.add_argument("--gallery", type=int, default=6, help="best, worst and random samples each")
+    c = sub.add_parser("publish", help="records, results.json and report of one clean ladder")
+    c.add_argument("--ladder", type=Path, required=True)
+    c.add_argument("--out", type=Path, required=True)
+    c.add_argument("--split", default="test")
+    c.add_argument("--gallery", type=int, default=2)
     args = p.parse_args(argv)
     if args.cmd == "analyze":
         results = analyze(args.records, args.split)
         write_results(results, args.out)
         print(f"wrote {args.out} ({len(results['main'])} configurations)")
+        return 0
+    if args.cmd == "publish":
+        from reports.publish import publish
+
+        done = publish(args.ladder, args.out, args.split, args.gallery)
+        print(
+            f"published {done['records']} records files ({done['configs']} configurations, "
+            f"revision {done['revision']}) to {done['out']}"
+        )
         return 0
     from reports.build import build_report
 

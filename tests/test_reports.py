@@ -77,3 +77,58 @@ def test_analyze_cli_and_errors(ladder, tmp_path, capsys):
         reports_main(["analyze", "--records", str(empty), "--out", str(tmp_path / "x.json")]) == 2
     )
     assert "no record files" in capsys.readouterr().err
+
+
+def _stamp(folder, revision: str) -> None:
+    """Rewrite every records file's provenance to name ``revision``."""
+    import json
+
+    import pyarrow.parquet as pq
+
+    for path in folder.glob("*.parquet"):
+        table = pq.read_table(path)
+        meta = {k.decode(): v.decode() for k, v in (table.schema.metadata or {}).items()}
+        for key in ("train_provenance", "eval_provenance"):
+            if key in meta:
+                meta[key] = json.dumps({**json.loads(meta[key]), "git_revision": revision})
+        pq.write_table(table.replace_schema_metadata(meta), path)
+
+
+def test_publish_needs_one_clean_commit_and_reproduces_the_results(ladder, tmp_path, capsys):
+    import json
+
+    import pyarrow.parquet as pq
+
+    from reports.analysis import analyze
+
+    _, out, rc = ladder
+    assert rc == 0
+    lad = tmp_path / "ladder"
+    shutil.copytree(out / "records", lad / "records")
+    dst = tmp_path / "results" / "small"
+    dst.mkdir(parents=True)
+    (dst / "recipe.md").write_text("frozen on validation\n")
+    _stamp(lad / "records", "abc123+dirty")
+    args = ["publish", "--ladder", str(lad), "--out", str(dst), "--gallery", "0"]
+    assert reports_main(args) == 2
+    err = capsys.readouterr().err
+    assert "not come from one clean commit" in err and "abc123+dirty" in err
+    assert sorted(p.name for p in dst.iterdir()) == ["recipe.md"]  # nothing written
+    _stamp(lad / "records", "abc123")
+    first = sorted(lad.glob("records/*.parquet"))[0]
+    table = pq.read_table(first)
+    meta = dict(table.schema.metadata)
+    meta[b"eval_provenance"] = json.dumps({"git_revision": "def456"}).encode()
+    pq.write_table(table.replace_schema_metadata(meta), first)
+    assert reports_main(args) == 2 and "def456" in capsys.readouterr().err
+    _stamp(lad / "records", "abc123")
+    assert reports_main(args) == 0
+    assert "revision abc123" in capsys.readouterr().out
+    assert (dst / "recipe.md").read_text() == "frozen on validation\n"
+    assert (dst / "report" / "small" / "index.html").exists()
+    # Copied without loss: the same rows, and results.json recomputed from the copies
+    # equals the analysis of the originals.
+    for path in lad.glob("records/*.parquet"):
+        assert pq.read_table(dst / "records" / path.name).equals(pq.read_table(path))
+    published = json.loads((dst / "results.json").read_text())
+    assert published["main"] == json.loads(json.dumps(analyze(lad / "records", "test")["main"]))

@@ -1,0 +1,93 @@
+"""``python -m reports publish --ladder DIR --out results/<name>``: a ladder's results as the
+repository publishes them: the per-sample and closed-loop records, ``results.json``
+recomputed from the copied records, and the built report.
+
+Published numbers must come from one clean worktree at one commit: every records file's
+training and evaluation provenance must name the same git revision, none with uncommitted
+changes, or nothing is written. Records are copied losslessly (the same rows and metadata,
+re-encoded with zstd to keep the repository small). The output folder is replaced
+atomically; a ``recipe.md`` already there is kept.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pyarrow.parquet as pq
+
+from datamodules.errors import UserError
+from datamodules.files import atomic_directory
+from lit_modules.drive import SUITES
+from lit_modules.records import EVALUATION_LOG
+from reports.analysis import analyze, write_results
+
+KEPT = ("recipe.md",)  # hand-written files of the output folder that publishing keeps
+PROVENANCE_KEYS = ("train_provenance", "eval_provenance", "drive_provenance")
+
+
+def revisions(folder: Path) -> dict[str, set[str]]:
+    """``{git revision: {records files}}`` over every provenance entry of the Parquet files
+    in ``folder`` (and its closed-loop subfolders)."""
+    out: dict[str, set[str]] = {}
+    for path in sorted(folder.glob("*.parquet")):
+        meta = pq.read_schema(path).metadata or {}
+        for key in PROVENANCE_KEYS:
+            raw = meta.get(key.encode())
+            if raw:
+                rev = json.loads(raw).get("git_revision", "unknown")
+                out.setdefault(rev, set()).add(path.name)
+    return out
+
+
+def check_one_clean_revision(folders: list[Path]) -> str:
+    """The one clean revision every record names; an error naming the others otherwise."""
+    found: dict[str, set[str]] = {}
+    for folder in folders:
+        for rev, files in revisions(folder).items():
+            found.setdefault(rev, set()).update(f"{folder.name}/{f}" for f in files)
+    bad = {r: f for r, f in found.items() if r.endswith("+dirty") or r == "unknown"}
+    if bad or len(found) != 1:
+        detail = "; ".join(f"{r}: {', '.join(sorted(f)[:3])}" for r, f in sorted(found.items()))
+        raise UserError(
+            f"the records do not come from one clean commit ({detail})",
+            "run the whole ladder from a clean worktree at one commit (git worktree add)",
+        )
+    return next(iter(found))
+
+
+def copy_records(src: Path, dst: Path) -> int:
+    """Every Parquet file of ``src`` into ``dst``, rows and metadata unchanged."""
+    dst.mkdir(parents=True, exist_ok=True)
+    n = 0
+    for path in sorted(src.glob("*.parquet")):
+        table = pq.read_table(path)
+        pq.write_table(table, dst / path.name, compression="zstd", compression_level=9)
+        n += 1
+    if (src / EVALUATION_LOG).exists():
+        shutil.copy2(src / EVALUATION_LOG, dst / EVALUATION_LOG)
+    return n
+
+
+def publish(ladder: Path, out: Path, split: str = "test", gallery: int = 2) -> dict:
+    """Copy, re-analyse and build; the summary of what was published."""
+    from reports.build import build_report
+
+    ladder, out = Path(ladder), Path(out)
+    records = ladder / "records"
+    if not any(records.glob("*.parquet")):
+        raise UserError(f"{records} holds no records", "run the ladder first")
+    drives = [ladder / f for f in SUITES.values() if any((ladder / f).glob("*.parquet"))]
+    revision = check_one_clean_revision([records, *drives])
+    kept = {name: (out / name).read_bytes() for name in KEPT if (out / name).exists()}
+    with atomic_directory(out) as tmp:
+        n = copy_records(records, tmp / "records")
+        for folder in drives:
+            copy_records(folder, tmp / folder.name)
+        results = analyze(tmp / "records", split)
+        write_results(results, tmp / "results.json")
+        build_report(tmp / "results.json", tmp / "records", tmp / "report", gallery, out.name)
+        for name, data in kept.items():
+            (tmp / name).write_bytes(data)
+    return {"revision": revision, "records": n, "configs": len(results["main"]), "out": str(out)}
