@@ -42,7 +42,9 @@ def main(argv: list[str] | None = None) -> int:
         done = publish(args.ladder, args.out, args.split, args.gallery)
         print(
             f"published {done['records']} records files ({done['configs']} configurations, "
-            f"revision {done['revision']}) to {done['out']}"
+            f"revision {done['revision']}"
+            + (f", closed loop {done['drive_revision']}" if done["drive_revision"] else "")
+            + f") to {done['out']}"
         )
         return 0
     from reports.build import build_report

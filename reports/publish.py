@@ -4,7 +4,8 @@ recomputed from the copied records, and the built report.
 
 Published numbers must come from one clean worktree at one commit: every records file's
 training and evaluation provenance must name the same git revision, none with uncommitted
-changes, or nothing is written. Records are copied losslessly (the same rows and metadata,
+changes, or nothing is written. Closed-loop records may come from a later commit (driving
+is added to a finished ladder), but again from one clean commit for all of them. Records are copied losslessly (the same rows and metadata,
 re-encoded with zstd to keep the repository small). The output folder is replaced
 atomically; a ``recipe.md`` already there is kept.
 """
@@ -79,7 +80,8 @@ def publish(ladder: Path, out: Path, split: str = "test", gallery: int = 2) -> d
     if not any(records.glob("*.parquet")):
         raise UserError(f"{records} holds no records", "run the ladder first")
     drives = [ladder / f for f in SUITES.values() if any((ladder / f).glob("*.parquet"))]
-    revision = check_one_clean_revision([records, *drives])
+    revision = check_one_clean_revision([records])
+    drive_revision = check_one_clean_revision(drives) if drives else None
     kept = {name: (out / name).read_bytes() for name in KEPT if (out / name).exists()}
     with atomic_directory(out) as tmp:
         n = copy_records(records, tmp / "records")
@@ -90,4 +92,10 @@ def publish(ladder: Path, out: Path, split: str = "test", gallery: int = 2) -> d
         build_report(tmp / "results.json", tmp / "records", tmp / "report", gallery, out.name)
         for name, data in kept.items():
             (tmp / name).write_bytes(data)
-    return {"revision": revision, "records": n, "configs": len(results["main"]), "out": str(out)}
+    return {
+        "revision": revision,
+        "drive_revision": drive_revision,
+        "records": n,
+        "configs": len(results["main"]),
+        "out": str(out),
+    }
