@@ -194,13 +194,14 @@ class Ladder:
         return rc.returncode == 0
 
     def _drive_references(self) -> bool:
-        """The expert-waypoint and constant-velocity drivers on the same routes (those of a
-        driven checkpoint's split, whose own results are already there)."""
+        """The reference drivers (the recording, the expert's waypoints, constant velocity)
+        on the same routes (those of a driven checkpoint's split, whose own results are
+        already there)."""
         for cid, seed in self.order():
             done = self.run_dir(cid, seed) / DONE
             if get_interface(ALL[cid].interface).deployable and done.exists():
                 best = json.loads(done.read_text())["best"]
-                refs = ["--ckpt", best, "--reference", "expert_waypoints", "const_vel"]
+                refs = ["--ckpt", best, "--reference", "expert", "expert_waypoints", "const_vel"]
                 status = self.status[(cid, seed)]
                 ok = self._drive(cid, seed, refs)
                 self.status[(cid, seed)] = status if ok else self.status[(cid, seed)]

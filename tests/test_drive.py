@@ -398,3 +398,36 @@ def test_the_report_shows_the_scenario_suite_paths_and_videos(ladder, tmp_path):
     assert "figures/trajectory_0.png" in html and "a: the logged expert" in html
     video = page.parent / "videos" / "ru_sidecar_seed0_a.webp"
     assert video.exists() and Image.open(video).n_frames == 4
+
+
+def test_the_drive_cli_writes_both_suites_and_the_recording_scores_clean(tmp_path):
+    from dataclasses import replace
+
+    import pyarrow.parquet as pq
+
+    from datamodules.sidecar.build import build_labels
+    from datamodules.sim.generate import generate
+    from datamodules.sim.presets import get_preset
+
+    root = tmp_path / "tiny10"
+    generate(root, replace(get_preset("tiny"), routes=10), seed=0, progress=False)
+    build_labels(root, progress=False)
+    out = tmp_path / "drives"
+    args = ["--reference", "expert", "stop", "--data", str(root), "--out", str(out)]
+    assert drive_cli.main([*args, "--split", "val"]) == 0
+    expert = pq.read_table(out / "closed_loop" / "expert.parquet").to_pylist()
+    # SUMO's own ego, scored by the monitor: the recording is completed with no infraction.
+    assert [(r["ending"], r["driving_score"], r["infractions"]) for r in expert] == [
+        ("completed", 100.0, "[]")
+    ]
+    # ... and drives exactly the logged path (until within the completion margin of its end).
+    driven = expert[0]["path"]
+    assert 0 < len(driven) <= len(expert[0]["expert_path"])
+    assert np.allclose(driven, expert[0]["expert_path"][: len(driven)], atol=0.011)
+    stop = pq.read_table(out / "closed_loop" / "stop.parquet").to_pylist()
+    assert stop[0]["ending"] in ("blocked", "timeout") and stop[0]["driving_score"] < 50.0
+    # A second run drives nothing again (every result is on disk).
+    before = (out / "closed_loop" / "expert" / f"{expert[0]['route']}.json").stat().st_mtime_ns
+    assert drive_cli.main([*args, "--split", "val"]) == 0
+    after = (out / "closed_loop" / "expert" / f"{expert[0]['route']}.json").stat().st_mtime_ns
+    assert before == after

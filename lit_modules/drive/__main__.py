@@ -38,7 +38,8 @@ from lit_modules.drive.episode import DriveLimits, RouteResult
 from lit_modules.drive.scenarios import Scenario, find_scenarios
 from lit_modules.provenance import provenance
 
-REFERENCES = ("expert_waypoints", "const_vel", "stop")
+REFERENCES = ("expert", "expert_waypoints", "const_vel", "stop")
+SUMO_DRIVES = 10**9  # the ``expert`` reference: SUMO's own ego drives every frame
 VIDEO_EVERY = 2  # steps per video frame (5 frames per second)
 
 
@@ -59,8 +60,8 @@ def _policy(driver: str, setting, expert):
         StopPolicy,
     )
 
-    if driver == "expert_waypoints":
-        return LoggedExpertPolicy(expert)
+    if driver in ("expert", "expert_waypoints"):
+        return LoggedExpertPolicy(expert)  # never asked for waypoints by ``expert``
     if driver == "const_vel":
         return ConstantVelocityPolicy()
     if driver == "stop":
@@ -177,7 +178,9 @@ def write_records(folder: Path, name: str, meta: dict, rows: list[dict]) -> Path
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m lit_modules.drive", description=__doc__)
     p.add_argument("--ckpt", action="append", default=[], help="a deployable checkpoint")
-    p.add_argument("--reference", nargs="*", default=["expert_waypoints", "const_vel"])
+    p.add_argument(
+        "--reference", nargs="*", default=["expert", "expert_waypoints", "const_vel"]
+    )
     p.add_argument("--data", type=Path, required=True)
     p.add_argument("--split", default="test", choices=("val", "test"))
     p.add_argument("--out", type=Path, required=True)
@@ -224,6 +227,8 @@ def drive_suite(suite: str, units: list, drivers: list, described: dict, limits,
     for driver in drivers:
         name = described[driver][0]
         own = limits if driver not in REFERENCES else replace(limits, video_every=0)
+        if driver == "expert":  # the recording itself, scored by the same monitor
+            own = replace(own, warm_frames=SUMO_DRIVES)
         for route, unit, scenario in units:
             target = folder / name / f"{unit}.json"
             if not target.exists():
