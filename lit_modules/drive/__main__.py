@@ -178,9 +178,7 @@ def write_records(folder: Path, name: str, meta: dict, rows: list[dict]) -> Path
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m lit_modules.drive", description=__doc__)
     p.add_argument("--ckpt", action="append", default=[], help="a deployable checkpoint")
-    p.add_argument(
-        "--reference", nargs="*", default=["expert", "expert_waypoints", "const_vel"]
-    )
+    p.add_argument("--reference", nargs="*", default=["expert", "expert_waypoints", "const_vel"])
     p.add_argument("--data", type=Path, required=True)
     p.add_argument("--split", default="test", choices=("val", "test"))
     p.add_argument("--out", type=Path, required=True)
