@@ -5,9 +5,15 @@ recomputed from the copied records, and the built report.
 Published numbers must come from one clean worktree at one commit: every records file's
 training and evaluation provenance must name the same git revision, none with uncommitted
 changes, or nothing is written. Closed-loop records may come from a later commit (driving
-is added to a finished ladder), but again from one clean commit for all of them. Records are copied losslessly (the same rows and metadata,
-re-encoded with zstd to keep the repository small). The output folder is replaced
-atomically; a ``recipe.md`` already there is kept.
+is added to a finished ladder), but again from one clean commit for all of them. Records
+are copied losslessly (the same rows and metadata, re-encoded with zstd to keep the
+repository small). The output folder is replaced atomically; the hand-written files
+already there (``recipe.md``, ``probe.json``) are kept.
+
+The published folder keeps the ladder's own layout for what the ladder needs to resume —
+``records/``, the runs' ``DONE.json`` markers and the teacher export — so a ladder
+interrupted on one machine continues on another from a copy of it: finished runs are
+skipped and no test split is evaluated twice.
 """
 
 from __future__ import annotations
@@ -21,10 +27,12 @@ import pyarrow.parquet as pq
 from datamodules.errors import UserError
 from datamodules.files import atomic_directory
 from lit_modules.drive import SUITES
+from lit_modules.ladder import DONE
+from lit_modules.presets import TEACHER_FILE
 from lit_modules.records import EVALUATION_LOG
 from reports.analysis import analyze, write_results
 
-KEPT = ("recipe.md",)  # hand-written files of the output folder that publishing keeps
+KEPT = ("recipe.md", "probe.json")  # hand-written files of the output folder that publishing keeps
 PROVENANCE_KEYS = ("train_provenance", "eval_provenance", "drive_provenance")
 
 
@@ -71,6 +79,19 @@ def copy_records(src: Path, dst: Path) -> int:
     return n
 
 
+def copy_ladder_state(ladder: Path, dst: Path) -> int:
+    """The runs' ``DONE.json`` markers and the teacher export, at their ladder paths: what a
+    ladder resumed from a copy of ``dst`` needs to skip finished work."""
+    markers = sorted((ladder / "runs").glob(f"*/seed*/{DONE}"))
+    for path in markers:
+        target = dst / path.relative_to(ladder)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(path, target)
+    if (ladder / TEACHER_FILE).exists():
+        shutil.copy2(ladder / TEACHER_FILE, dst / TEACHER_FILE)
+    return len(markers)
+
+
 def publish(ladder: Path, out: Path, split: str = "test", gallery: int = 2) -> dict:
     """Copy, re-analyse and build; the summary of what was published."""
     from reports.build import build_report
@@ -85,6 +106,7 @@ def publish(ladder: Path, out: Path, split: str = "test", gallery: int = 2) -> d
     kept = {name: (out / name).read_bytes() for name in KEPT if (out / name).exists()}
     with atomic_directory(out) as tmp:
         n = copy_records(records, tmp / "records")
+        copy_ladder_state(ladder, tmp)
         for folder in drives:
             copy_records(folder, tmp / folder.name)
         results = analyze(tmp / "records", split)

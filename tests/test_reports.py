@@ -132,3 +132,30 @@ def test_publish_needs_one_clean_commit_and_reproduces_the_results(ladder, tmp_p
         assert pq.read_table(dst / "records" / path.name).equals(pq.read_table(path))
     published = json.loads((dst / "results.json").read_text())
     assert published["main"] == json.loads(json.dumps(analyze(lad / "records", "test")["main"]))
+
+
+def test_a_ladder_resumes_from_its_published_folder(ladder, tmp_path, capsys):
+    """The published folder keeps the ladder's layout for resuming: a ladder started on a
+    copy of it trains and evaluates nothing again (the test split stays evaluated once)."""
+    from lit_modules.ladder import DONE
+    from lit_modules.presets import TEACHER_FILE
+    from tests.conftest import run_ladder
+
+    root, out, rc = ladder
+    assert rc == 0
+    lad = tmp_path / "ladder"
+    shutil.copytree(out, lad)
+    _stamp(lad / "records", "abc123")
+    dst = tmp_path / "results" / "small"
+    assert reports_main(["publish", "--ladder", str(lad), "--out", str(dst), "--gallery", "0"]) == 0
+    markers = sorted(p.relative_to(dst) for p in dst.glob(f"runs/*/seed*/{DONE}"))
+    assert markers == sorted(p.relative_to(lad) for p in lad.glob(f"runs/*/seed*/{DONE}"))
+    assert markers and (dst / TEACHER_FILE).exists()
+    resumed = tmp_path / "resumed"
+    shutil.copytree(dst, resumed)
+    before = {p.name: p.read_bytes() for p in resumed.glob("records/*.parquet")}
+    capsys.readouterr()
+    assert run_ladder(root, resumed) == 0
+    assert not list(resumed.glob("runs/*/seed*/fit.log"))  # nothing trained again
+    assert not list(resumed.glob("runs/*/seed*/checkpoints"))
+    assert {p.name: p.read_bytes() for p in resumed.glob("records/*.parquet")} == before
