@@ -1,6 +1,7 @@
 """``python -m reports analyze --records DIR --out results.json``,
 ``python -m reports build --results results.json --records DIR --out DIR`` and
-``python -m reports publish --ladder DIR --out results/<name>``."""
+``python -m reports publish --ladder DIR --out results/<name>`` and
+``python -m reports markdown --results results.json``."""
 
 from __future__ import annotations
 
@@ -20,6 +21,7 @@ def main(argv: list[str] | None = None) -> int:
     a.add_argument("--records", type=Path, required=True)
     a.add_argument("--out", type=Path, required=True)
     a.add_argument("--split", default="test")
+    a.add_argument("--seeds", type=int, nargs="+", help="analyse these seeds' records only")
     b = sub.add_parser("build", help="render the HTML report")
     b.add_argument("--results", type=Path, required=True)
     b.add_argument("--records", type=Path, required=True)
@@ -30,16 +32,26 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--out", type=Path, required=True)
     c.add_argument("--split", default="test")
     c.add_argument("--gallery", type=int, default=2)
+    c.add_argument("--seeds", type=int, nargs="+", help="results and report of these seeds only")
+    m = sub.add_parser("markdown", help="results.json as Markdown tables beside the paper's")
+    m.add_argument("--results", type=Path, required=True)
     args = p.parse_args(argv)
+    if args.cmd == "markdown":
+        import json
+
+        from reports.markdown import results_markdown
+
+        print(results_markdown(json.loads(args.results.read_text())))
+        return 0
     if args.cmd == "analyze":
-        results = analyze(args.records, args.split)
+        results = analyze(args.records, args.split, args.seeds)
         write_results(results, args.out)
         print(f"wrote {args.out} ({len(results['main'])} configurations)")
         return 0
     if args.cmd == "publish":
         from reports.publish import publish
 
-        done = publish(args.ladder, args.out, args.split, args.gallery)
+        done = publish(args.ladder, args.out, args.split, args.gallery, args.seeds)
         print(
             f"published {done['records']} records files ({done['configs']} configurations, "
             f"revision {done['revision']}"

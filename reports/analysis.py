@@ -133,8 +133,11 @@ def _read(path: Path, split: str) -> RecordSet | None:
     )
 
 
-def load_records(directory: Path | str, split: str = "test") -> dict[tuple[str, int], RecordSet]:
-    """All record sets of one split under ``directory``, validated and aligned by sample."""
+def load_records(
+    directory: Path | str, split: str = "test", seeds: list[int] | None = None
+) -> dict[tuple[str, int], RecordSet]:
+    """All record sets of one split under ``directory`` (of ``seeds`` only, when given),
+    validated and aligned by sample."""
     directory = Path(directory)
     files = sorted(directory.glob("*.parquet"))
     if not files:
@@ -144,7 +147,7 @@ def load_records(directory: Path | str, split: str = "test") -> dict[tuple[str, 
     sets: dict[tuple[str, int], RecordSet] = {}
     for path in files:
         rs = _read(path, split)
-        if rs is None:
+        if rs is None or (seeds is not None and rs.seed not in seeds):
             continue
         key = (rs.config, rs.seed)
         if key in sets:
@@ -154,7 +157,8 @@ def load_records(directory: Path | str, split: str = "test") -> dict[tuple[str, 
             )
         sets[key] = rs
     if not sets:
-        raise RecordsError(f"{directory}: no records of the {split} split")
+        which = f" of seeds {sorted(seeds)}" if seeds is not None else ""
+        raise RecordsError(f"{directory}: no records of the {split} split{which}")
     _align(sets)
     return sets
 
@@ -312,8 +316,8 @@ class Aligned:
         )
 
 
-def align(directory: Path | str, split: str) -> Aligned:
-    sets = load_records(directory, split)
+def align(directory: Path | str, split: str, seeds: list[int] | None = None) -> Aligned:
+    sets = load_records(directory, split, seeds)
     seeds = check_seeds(sets)
     order = [c for c in ALL if c in seeds] + sorted(c for c in seeds if c not in ALL)
     encoded = pc.dictionary_encode(next(iter(sets.values())).route_id)
@@ -553,9 +557,11 @@ def gates(head: dict, diagnostics: dict) -> dict:
     }
 
 
-def analyze(directory: Path | str, split: str = "test") -> dict:
-    """Every quantity of ``results.json`` from the records under ``directory``."""
-    a = align(directory, split)
+def analyze(directory: Path | str, split: str = "test", seeds: list[int] | None = None) -> dict:
+    """Every quantity of ``results.json`` from the records under ``directory``; with
+    ``seeds``, from those seeds' records only (a ladder whose later seeds are still running
+    is analysed over the seeds every row has)."""
+    a = align(directory, split, seeds)
     main = main_table(a)
     diagnostics = diagnostics_table(a)
     head = headroom(main)
@@ -595,7 +601,7 @@ def analyze(directory: Path | str, split: str = "test") -> dict:
         "gates": gates(head, diagnostics),
         "generator": generator,
         "splits": _splits(a, split),
-        "meta": _meta(a, split),
+        "meta": _meta(a, split, seeds),
         **closed_loop_results(a, Path(directory).parent),
     }
 
@@ -648,9 +654,10 @@ def _splits(a: Aligned, split: str) -> dict:
     return splits
 
 
-def _meta(a: Aligned, split: str) -> dict:
+def _meta(a: Aligned, split: str, seeds: list[int] | None) -> dict:
     return {
         "split": split,
+        "seeds": sorted(seeds) if seeds is not None else None,
         "baseline": BASELINE,
         "control": CONTROL,
         "primary": PRIMARY,

@@ -29,6 +29,7 @@ from reports.figures import (
     sample_figure,
     trajectory_figure,
 )
+from reports.paper import PAPER_MAIN, PAPER_TEST_ROUTES
 
 SUMMARY = "experiment.json"
 GATE_NAMES = {
@@ -173,7 +174,7 @@ def build_report(
     out.mkdir(parents=True, exist_ok=True)
     configs = [r["config"] for r in results["main"]]
     names = _names(configs)
-    sets = load_records(records_dir, results["meta"]["split"])
+    sets = load_records(records_dir, results["meta"]["split"], results["meta"].get("seeds"))
     gallery_config = PRIMARY if PRIMARY in configs else configs[0]
     with atomic_directory(out / name) as tmp:
         (tmp / "figures").mkdir()
@@ -270,6 +271,8 @@ def _tables(results: dict, names: dict, configs: list[str]) -> dict:
     return {
         "meta": results["meta"],
         "main": results["main"],
+        "paper": PAPER_MAIN,
+        "paper_routes": PAPER_TEST_ROUTES,
         "paired": paired,
         "slices": results["slices"],
         "slice_configs": [c for c in (BASELINE, CONTROL, PRIMARY) if c in configs],

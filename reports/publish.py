@@ -92,8 +92,15 @@ def copy_ladder_state(ladder: Path, dst: Path) -> int:
     return len(markers)
 
 
-def publish(ladder: Path, out: Path, split: str = "test", gallery: int = 2) -> dict:
-    """Copy, re-analyse and build; the summary of what was published."""
+def publish(
+    ladder: Path,
+    out: Path,
+    split: str = "test",
+    gallery: int = 2,
+    seeds: list[int] | None = None,
+) -> dict:
+    """Copy, re-analyse and build (over ``seeds`` only, when given: every record is copied,
+    the results and report cover those seeds); the summary of what was published."""
     from reports.build import build_report
 
     ladder, out = Path(ladder), Path(out)
@@ -109,7 +116,7 @@ def publish(ladder: Path, out: Path, split: str = "test", gallery: int = 2) -> d
         copy_ladder_state(ladder, tmp)
         for folder in drives:
             copy_records(folder, tmp / folder.name)
-        results = analyze(tmp / "records", split)
+        results = analyze(tmp / "records", split, seeds)
         write_results(results, tmp / "results.json")
         build_report(tmp / "results.json", tmp / "records", tmp / "report", gallery, out.name)
         for name, data in kept.items():

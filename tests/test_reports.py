@@ -159,3 +159,41 @@ def test_a_ladder_resumes_from_its_published_folder(ladder, tmp_path, capsys):
     assert not list(resumed.glob("runs/*/seed*/fit.log"))  # nothing trained again
     assert not list(resumed.glob("runs/*/seed*/checkpoints"))
     assert {p.name: p.read_bytes() for p in resumed.glob("records/*.parquet")} == before
+
+
+def test_seeds_every_row_has_while_later_seeds_run(ladder, tmp_path, capsys):
+    """A ladder whose second seed is still running is analysed, published and tabled over
+    the first seed: the same figures as a folder holding only that seed's records."""
+    import json
+
+    import pytest
+
+    from reports.analysis import RecordsError, analyze
+
+    _, out, rc = ladder
+    assert rc == 0
+    partial, only0 = tmp_path / "partial", tmp_path / "only0"
+    shutil.copytree(out / "records", partial)
+    (partial / "ru_sidecar_seed1_test.parquet").unlink()  # still training
+    with pytest.raises(RecordsError, match="lacks seeds"):
+        analyze(partial, "test")
+    only0.mkdir()
+    for path in partial.glob("*_seed0_test.parquet"):
+        shutil.copy2(path, only0 / path.name)
+    got, want = analyze(partial, "test", seeds=[0]), analyze(only0, "test")
+    assert got["meta"]["seeds"] == [0] and want["meta"]["seeds"] is None
+    assert got["main"] == want["main"] and all(r["seeds"] == [0] for r in got["main"])
+    assert got["route_paired"] == want["route_paired"]
+    results = tmp_path / "r.json"
+    assert (
+        reports_main(["analyze", "--records", str(partial), "--out", str(results), "--seeds", "0"])
+        == 0
+    )
+    assert build_report(results, partial, tmp_path / "site", gallery=0).exists()
+    capsys.readouterr()
+    assert reports_main(["markdown", "--results", str(results)]) == 0
+    text = capsys.readouterr().out
+    plain = next(r for r in json.loads(results.read_text())["main"] if r["config"] == "plain_wp")
+    row = next(line for line in text.splitlines() if "(`plain_wp`)" in line)
+    assert f"| {plain['fde_mean']:.3f} |" in row and "| 1.815 |" in row  # ours, the paper's
+    assert "seeds 0" in text and "| gate |" in text

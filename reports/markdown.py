@@ -1,0 +1,100 @@
+"""``python -m reports markdown --results results.json``: the published results as Markdown
+tables for the README — ours beside the paper's cited figures, the route-paired
+comparisons with their CIs and wins, and the benchmark's gates."""
+
+from __future__ import annotations
+
+from lit_modules.presets import ALL, BASELINE
+from reports.paper import PAPER_MAIN, PAPER_PAIRED, PAPER_TEST_ROUTES, PAPER_VS_CONTROL
+
+DASH = "–"
+
+
+def _num(v: float | None, f: str = "{:.3f}") -> str:
+    return DASH if v is None else f.format(v)
+
+
+def _pct(v: float | None) -> str:
+    return DASH if v is None else f"{100 * v:.1f} %"
+
+
+def _pm(mean: float, std: float | None) -> str:
+    return f"{mean:.3f}" + (f" ± {std:.3f}" if std is not None else "")
+
+
+def main_table(results: dict) -> str:
+    lines = [
+        "| configuration | ADE (m) | FDE (m) | rel. FDE red. | paper FDE (m) | paper rel. red. |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in results["main"]:
+        p = PAPER_MAIN.get(r["config"])
+        lines.append(
+            f"| {r['name']} (`{r['config']}`) | {_pm(r['ade_mean'], r['ade_std'])} "
+            f"| {_pm(r['fde_mean'], r['fde_std'])} | {_pct(r['rel_fde_reduction'])} "
+            f"| {_num(p.fde if p else None)} | {_pct(p.rel_fde_reduction if p else None)} |"
+        )
+    return "\n".join(lines)
+
+
+def paired_table(results: dict) -> str:
+    lines = [
+        "| configuration | against | mean ΔFDE (m) | median | 95 % CI | wins / routes "
+        "| paper mean ΔFDE | paper CI | paper wins |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    rows = [*results["route_paired"], *results["route_paired_vs_control"]]
+    for r in rows:
+        p = PAPER_PAIRED.get(r["config"]) if r["baseline"] == BASELINE else None
+        name = ALL[r["config"]].name if r["config"] in ALL else r["config"]
+        lines.append(
+            f"| {name} | `{r['baseline']}` | {r['mean_delta']:+.3f} | {r['median_delta']:+.3f} "
+            f"| [{r['ci_low']:+.3f}, {r['ci_high']:+.3f}] | {r['wins']}/{r['routes']} "
+            f"| {_num(p.mean if p else None, '{:+.3f}')} "
+            f"| {f'[{p.ci_low:+.3f}, {p.ci_high:+.3f}]' if p else DASH} "
+            f"| {f'{p.wins}/{PAPER_TEST_ROUTES}' if p else DASH} |"
+        )
+    return "\n".join(lines)
+
+
+def vs_control(results: dict) -> str:
+    """Each RU-sidecar row's FDE reduction against its matched control, beside the paper's."""
+    fde = {r["config"]: r["fde_mean"] for r in results["main"]}
+    out = []
+    for r in results["route_paired_vs_control"]:
+        c, ctrl = r["config"], r["baseline"]
+        red = (fde[ctrl] - fde[c]) / fde[ctrl]
+        paper = PAPER_VS_CONTROL.get(c)
+        out.append(
+            f"- `{c}` vs `{ctrl}`: FDE {fde[c]:.3f} vs {fde[ctrl]:.3f} m, {_pct(red)} lower"
+            + (f" (paper: {_pct(paper)} lower)" if paper is not None else "")
+        )
+    return "\n".join(out)
+
+
+def gates_table(results: dict) -> str:
+    lines = ["| gate | threshold | value | holds |", "|---|---|---|---|"]
+    for name, g in results.get("gates", {}).items():
+        holds = DASH if g["holds"] is None else ("yes" if g["holds"] else "**no**")
+        value = g["value"]
+        shown = _num(value) if name == "recall@5_own" else _pct(value)
+        threshold = _num(g["threshold"]) if name == "recall@5_own" else _pct(g["threshold"])
+        lines.append(f"| {name} | ≥ {threshold} | {shown} | {holds} |")
+    return "\n".join(lines)
+
+
+def results_markdown(results: dict) -> str:
+    split = results["splits"][results["meta"]["split"]]
+    head = (
+        f"{results['meta']['split']} split: {split['routes']} routes, {split['samples']} samples; "
+        f"seeds {', '.join(str(s) for s in results['main'][0]['seeds'])}"
+    )
+    return "\n\n".join(
+        [
+            head,
+            main_table(results),
+            paired_table(results),
+            vs_control(results),
+            gates_table(results),
+        ]
+    )
