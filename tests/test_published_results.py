@@ -1,0 +1,52 @@
+"""The committed ``results/mini-cpu`` reproduces from its own records: a subset of them
+gives the same rows of ``results.json`` and a report."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from reports.analysis import analyze
+from reports.build import build_report
+
+PUBLISHED = Path(__file__).resolve().parent.parent / "results" / "mini-cpu"
+SUBSET = ("plain_wp", "ego_status", "sim_state", "wp_student", "ru_sidecar")
+
+pytestmark = pytest.mark.skipif(
+    not (PUBLISHED / "results.json").exists(), reason="no published mini-cpu results"
+)
+
+
+def test_a_subset_of_the_committed_records_rebuilds_their_rows_and_a_report(tmp_path):
+    published = json.loads((PUBLISHED / "results.json").read_text())
+    seeds = published["meta"]["seeds"]
+    records = tmp_path / "records"
+    records.mkdir()
+    for config in SUBSET:
+        for seed in seeds if seeds is not None else published_seeds(published, config):
+            name = f"{config}_seed{seed}_test.parquet"
+            shutil.copy2(PUBLISHED / "records" / name, records / name)
+    got = json.loads(json.dumps(analyze(records, "test", seeds)))
+
+    def rows(section: str) -> dict:
+        return {(r["config"], r.get("baseline")): r for r in published[section]}
+
+    for section in ("main", "route_paired", "route_paired_vs_control"):
+        want = rows(section)
+        for key, row in {(r["config"], r.get("baseline")): r for r in got[section]}.items():
+            assert row == want[key], (section, key)
+    assert {r["config"] for r in got["main"]} == set(SUBSET)
+    assert got["headroom"]["vision_headroom"] == published["headroom"]["vision_headroom"]
+    assert got["headroom"]["privileged_headroom"] == published["headroom"]["privileged_headroom"]
+    results = tmp_path / "results.json"
+    results.write_text(json.dumps(got))
+    html = build_report(results, records, tmp_path / "site", gallery=0).read_text()
+    for row in got["main"]:
+        assert f"{row['fde_mean']:.3f}" in html
+
+
+def published_seeds(published: dict, config: str) -> list[int]:
+    return next(r["seeds"] for r in published["main"] if r["config"] == config)
