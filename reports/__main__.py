@@ -41,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
 
         from reports.markdown import results_markdown
 
-        print(results_markdown(json.loads(args.results.read_text())))
+        print(results_markdown(json.loads(args.results.read_text()), args.results.parent))
         return 0
     if args.cmd == "analyze":
         results = analyze(args.records, args.split, args.seeds)

@@ -4,6 +4,12 @@ comparisons with their CIs and wins, and the benchmark's gates."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
+import numpy as np
+
+from lit_modules.ladder import DONE
 from lit_modules.presets import ALL, BASELINE
 from reports.paper import PAPER_MAIN, PAPER_PAIRED, PAPER_TEST_ROUTES, PAPER_VS_CONTROL
 
@@ -22,15 +28,32 @@ def _pm(mean: float, std: float | None) -> str:
     return f"{mean:.3f}" + (f" ± {std:.3f}" if std is not None else "")
 
 
-def main_table(results: dict) -> str:
+def best_val_fde(folder: Path | None, config: str, seeds: list[int]) -> float | None:
+    """Mean over ``seeds`` of each run's best validation FDE (its ``DONE.json`` in a ladder
+    or published folder: the value its checkpoint was selected by)."""
+    if folder is None:
+        return None
+    vals = []
+    for seed in seeds:
+        path = folder / "runs" / config / f"seed{seed}" / DONE
+        v = json.loads(path.read_text()).get("val_fde") if path.exists() else None
+        if v is None:
+            return None
+        vals.append(v)
+    return float(np.mean(vals)) if vals else None
+
+
+def main_table(results: dict, folder: Path | None = None) -> str:
     lines = [
-        "| configuration | ADE (m) | FDE (m) | rel. FDE red. | paper FDE (m) | paper rel. red. |",
-        "|---|---|---|---|---|---|",
+        "| configuration | val FDE (m) | ADE (m) | FDE (m) | rel. FDE red. | paper FDE (m) "
+        "| paper rel. red. |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r in results["main"]:
         p = PAPER_MAIN.get(r["config"])
+        val = best_val_fde(folder, r["config"], r["seeds"])
         lines.append(
-            f"| {r['name']} (`{r['config']}`) | {_pm(r['ade_mean'], r['ade_std'])} "
+            f"| {r['name']} (`{r['config']}`) | {_num(val)} | {_pm(r['ade_mean'], r['ade_std'])} "
             f"| {_pm(r['fde_mean'], r['fde_std'])} | {_pct(r['rel_fde_reduction'])} "
             f"| {_num(p.fde if p else None)} | {_pct(p.rel_fde_reduction if p else None)} |"
         )
@@ -83,7 +106,8 @@ def gates_table(results: dict) -> str:
     return "\n".join(lines)
 
 
-def results_markdown(results: dict) -> str:
+def results_markdown(results: dict, folder: Path | None = None) -> str:
+    """The README's tables; ``folder`` (the ladder or published folder) adds validation FDE."""
     split = results["splits"][results["meta"]["split"]]
     head = (
         f"{results['meta']['split']} split: {split['routes']} routes, {split['samples']} samples; "

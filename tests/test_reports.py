@@ -196,4 +196,11 @@ def test_seeds_every_row_has_while_later_seeds_run(ladder, tmp_path, capsys):
     plain = next(r for r in json.loads(results.read_text())["main"] if r["config"] == "plain_wp")
     row = next(line for line in text.splitlines() if "(`plain_wp`)" in line)
     assert f"| {plain['fde_mean']:.3f} |" in row and "| 1.815 |" in row  # ours, the paper's
+    assert row.split("|")[2].strip() == "–"  # no run markers beside r.json: no val FDE
+    from lit_modules.ladder import DONE
+    from reports.markdown import best_val_fde
+
+    val = json.loads((out / "runs" / "plain_wp" / "seed0" / DONE).read_text())["val_fde"]
+    assert best_val_fde(out, "plain_wp", [0]) == val
+    assert best_val_fde(out, "plain_wp", [0, 7]) is None  # a seed without its marker
     assert "seeds 0" in text and "| gate |" in text
