@@ -32,7 +32,8 @@ from datamodules.files import atomic_write_text
 from lit_modules.checkpoint import load_module, run_datamodule
 from lit_modules.config import ConfigError
 
-RIDGES = (1e-2, 1e-1, 1.0, 10.0, 100.0, 1000.0)
+# 512 features on a few thousand samples: the grid reaches strong ridges too.
+RIDGES = (1e-2, 1e-1, 1.0, 10.0, 100.0, 1e3, 1e4, 1e5)
 LEAD_RANGE_M, LEAD_HALF_WIDTH_M, NEAR_M = 30.0, 1.75, 20.0
 REGRESSION = ("actors_20m", "nearest_x", "nearest_y")
 DETECTION = ("lead_present", "vru_20m")
