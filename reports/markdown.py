@@ -116,7 +116,7 @@ def results_markdown(results: dict, folder: Path | None = None) -> str:
     return "\n\n".join(
         [
             head,
-            main_table(results),
+            main_table(results, folder),
             paired_table(results),
             vs_control(results),
             gates_table(results),

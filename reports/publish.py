@@ -43,9 +43,9 @@ def revisions(folder: Path) -> dict[str, set[str]]:
     for path in sorted(folder.glob("*.parquet")):
         meta = pq.read_schema(path).metadata or {}
         for key in PROVENANCE_KEYS:
-            raw = meta.get(key.encode())
-            if raw:
-                rev = json.loads(raw).get("git_revision", "unknown")
+            entry = json.loads(meta.get(key.encode()) or b"{}")
+            if entry:  # a parameter-free reference has no training provenance: "{}"
+                rev = entry.get("git_revision", "unknown")
                 out.setdefault(rev, set()).add(path.name)
     return out
 

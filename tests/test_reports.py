@@ -122,6 +122,10 @@ def test_publish_needs_one_clean_commit_and_reproduces_the_results(ladder, tmp_p
     pq.write_table(table.replace_schema_metadata(meta), first)
     assert reports_main(args) == 2 and "def456" in capsys.readouterr().err
     _stamp(lad / "records", "abc123")
+    reference = lad / "records" / "const_vel_seed0_test.parquet"
+    table = pq.read_table(reference)  # a parameter-free reference: no training provenance
+    meta = {**table.schema.metadata, b"train_provenance": b"{}"}
+    pq.write_table(table.replace_schema_metadata(meta), reference)
     assert reports_main(args) == 0
     assert "revision abc123" in capsys.readouterr().out
     assert (dst / "recipe.md").read_text() == "frozen on validation\n"
@@ -203,4 +207,9 @@ def test_seeds_every_row_has_while_later_seeds_run(ladder, tmp_path, capsys):
     val = json.loads((out / "runs" / "plain_wp" / "seed0" / DONE).read_text())["val_fde"]
     assert best_val_fde(out, "plain_wp", [0]) == val
     assert best_val_fde(out, "plain_wp", [0, 7]) is None  # a seed without its marker
+    shutil.copytree(out / "runs", tmp_path / "runs")  # markers beside r.json: val FDE shown
+    capsys.readouterr()
+    assert reports_main(["markdown", "--results", str(results)]) == 0
+    row = next(x for x in capsys.readouterr().out.splitlines() if "(`plain_wp`)" in x)
+    assert row.split("|")[2].strip() == (f"{val:.3f}" if val is not None else "–")
     assert "seeds 0" in text and "| gate |" in text
