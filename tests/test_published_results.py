@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from lit_modules.records import records_name
 from reports.analysis import analyze
 from reports.build import build_report
 
@@ -27,16 +28,16 @@ def test_a_subset_of_the_committed_records_rebuilds_their_rows_and_a_report(tmp_
     records.mkdir()
     for config in SUBSET:
         for seed in seeds if seeds is not None else published_seeds(published, config):
-            name = f"{config}_seed{seed}_test.parquet"
+            name = records_name(config, seed, "test")
             shutil.copy2(PUBLISHED / "records" / name, records / name)
     got = json.loads(json.dumps(analyze(records, "test", seeds)))
 
-    def rows(section: str) -> dict:
-        return {(r["config"], r.get("baseline")): r for r in published[section]}
+    def rows(results: dict, section: str) -> dict:
+        return {(r["config"], r.get("baseline")): r for r in results[section]}
 
     for section in ("main", "route_paired", "route_paired_vs_control"):
-        want = rows(section)
-        for key, row in {(r["config"], r.get("baseline")): r for r in got[section]}.items():
+        want = rows(published, section)
+        for key, row in rows(got, section).items():
             assert row == want[key], (section, key)
     assert {r["config"] for r in got["main"]} == set(SUBSET)
     assert got["headroom"]["vision_headroom"] == published["headroom"]["vision_headroom"]
