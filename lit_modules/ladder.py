@@ -1,8 +1,10 @@
 """``python -m lit_modules.ladder --configs all --seeds 0 1 2 --preset cpu --data ROOT --out DIR
 [--ray [ADDRESS]]``: the control ladder over seeds, with the paper's protocol.
 
-Order: the simulator-state teacher (seed 0) first, then its export, then every other
-configuration and seed (teacher-aligned and shuffled-teacher rows last); each run's best
+Order: the simulator-state teacher (seed 0) first, then its export; the runs go seed by
+seed (every row of a seed before the next seed's, the teacher-aligned and shuffled-teacher
+rows last within a seed, started as soon as the export exists), so an interrupted ladder
+leaves whole seeds to publish (``reports publish --seeds``); each run's best
 checkpoint (by validation FDE) evaluates the test split exactly once; then the analysis
 (``python -m reports analyze``) writes ``DIR/results.json``. Runs are subprocesses of
 ``python -m lit_modules.fit`` under ``DIR/runs/<config>/seed<s>``: a finished run is
@@ -295,12 +297,10 @@ class Ladder:
         return ok
 
     def order(self) -> list[tuple[str, int]]:
+        """Seed-major; within a seed the rows that need the teacher come last."""
         first = [c for c in self.configs if not needs_teacher(c)]
-        return [
-            (c, s)
-            for c in first + [c for c in self.configs if needs_teacher(c)]
-            for s in self.seeds
-        ]
+        late = [c for c in self.configs if needs_teacher(c)]
+        return [(c, s) for s in self.seeds for c in first + late]
 
     def run(self, ray: str | None = None) -> int:
         t0 = time.time()
@@ -336,19 +336,29 @@ class Ladder:
         return 1 if failed else 0
 
     def _schedule(self, pool: _Pool) -> None:
-        """Submit the teacher first and every run that does not need it; submit the
-        teacher-aligned runs once its export exists; record each status as it finishes."""
+        """Train the teacher first; keep ``pool.capacity`` runs going, each time starting the
+        first run in :meth:`order` that can start (those needing the teacher's export once it
+        exists, the teacher's own row once it is trained); record each status as it ends."""
         teacher_key = (TEACHER_CONFIG, self.seeds[0])
-        waiting = [k for k in self.order() if needs_teacher(k[0])]
-        if waiting and teacher_key in self.order():
-            waiting.append(teacher_key)  # the teacher's own run: evaluated once it is trained
-        pending = {}
-        if waiting:
-            pending[pool.submit(_task_teacher, self)] = teacher_key
-        for key in self.order():
-            if key not in waiting:
+        queue = self.order()
+        gated = {k for k in queue if needs_teacher(k[0])}
+        if gated and teacher_key in queue:
+            gated.add(teacher_key)  # the teacher's own run: evaluated once it is trained
+        pending, teacher_handle = {}, None
+        if gated:
+            teacher_handle = pool.submit(_task_teacher, self)
+            pending[teacher_handle] = teacher_key
+
+        def fill() -> None:
+            while len(pending) < pool.capacity:
+                key = next((k for k in queue if k not in gated), None)
+                if key is None:
+                    return
+                queue.remove(key)
                 pending[pool.submit(_task_run_one, self, *key)] = key
                 self.status[key] = "submitted"
+
+        fill()
         self.print_table()
         while pending:
             handle = pool.wait_one(list(pending))
@@ -357,15 +367,16 @@ class Ladder:
                 self.status[key] = pool.result(handle)
             except Exception as exc:  # failed (after Ray's retry): its own status or the error
                 self.status[key] = str(getattr(exc, "cause", exc))[-300:]
-            if key == teacher_key and waiting:
-                ok = self.status[key].startswith("done")
-                if not ok:
+            if teacher_handle is not None and key == teacher_key:
+                teacher_handle = None
+                if self.status[key].startswith("done"):
+                    gated = set()
+                else:
                     self.status[key] = f"teacher failed: {self.status[key]}"
-                for k in waiting:
-                    if ok:
-                        pending[pool.submit(_task_run_one, self, *k)] = k
-                    self.status[k] = "submitted" if ok else "skipped (no teacher)"
-                waiting = []
+                    for k in gated - {key}:
+                        self.status[k] = "skipped (no teacher)"
+                    queue = [k for k in queue if k not in gated]
+            fill()
             self.print_table()
 
     def print_table(self) -> None:
@@ -396,7 +407,10 @@ def _task_teacher(ladder: Ladder) -> str:
 
 
 class _Pool:
-    """Where the ladder's runs execute: submit, wait for one, take its result."""
+    """Where the ladder's runs execute: submit, wait for one, take its result; at most
+    ``capacity`` submitted at a time."""
+
+    capacity: int
 
     def submit(self, fn, *args): ...
     def wait_one(self, handles: list): ...
@@ -407,6 +421,7 @@ class _Threads(_Pool):
     """``jobs`` runs at a time on this machine (each run is its own subprocesses)."""
 
     def __init__(self, jobs: int):
+        self.capacity = jobs
         self.executor = ThreadPoolExecutor(max_workers=jobs)
 
     def submit(self, fn, *args):
@@ -426,6 +441,7 @@ class _RayTasks(_Pool):
         from datamodules.parallel import init_ray
 
         self.ray = init_ray(address)
+        self.capacity = sys.maxsize  # every run at once: Ray places them by their resources
         self.options = {
             "num_cpus": r.cpus,
             "num_gpus": r.gpus * (r.devices or 1),

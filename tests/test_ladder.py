@@ -9,7 +9,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from lit_modules import evaluate
-from lit_modules.ladder import DONE
+from lit_modules.ladder import DONE, Ladder, needs_teacher, resolve_configs
 from lit_modules.presets import config_path
 from tests.conftest import LADDER_CONFIGS as CONFIGS
 from tests.conftest import run_ladder
@@ -48,6 +48,18 @@ def test_ladder_runs_everything_once_and_analyses(ladder, capsys):
     } == records_before
     table = capsys.readouterr().out
     assert "done val" in table and "seed 0" in table
+
+
+def test_runs_go_seed_by_seed_with_the_teacher_rows_last_in_each_seed(tmp_path):
+    """An interrupted ladder leaves whole seeds: every run of seed s is ordered before any
+    of seed s + 1, and within a seed the rows needing the teacher's export come last."""
+    configs = resolve_configs(["all"])
+    order = Ladder(configs, [0, 1, 2], "cpu", tmp_path, tmp_path / "out", []).order()
+    assert sorted(order) == sorted((c, s) for c in configs for s in (0, 1, 2))
+    assert [s for _, s in order] == [0] * len(configs) + [1] * len(configs) + [2] * len(configs)
+    for seed in (0, 1, 2):
+        gated = [needs_teacher(c) for c, s in order if s == seed]
+        assert gated == sorted(gated) and any(gated) and not all(gated)
 
 
 def test_records_schema_and_test_once(ladder, tmp_path, capsys):
