@@ -1,9 +1,11 @@
-"""Training-protocol callbacks: subset validation every M steps."""
+"""Training-protocol callbacks: subset validation every M steps; the periodic checkpoint
+that a resumed run continues from."""
 
 from __future__ import annotations
 
 import lightning as L
 import torch
+from lightning.pytorch.callbacks import ModelCheckpoint
 
 from lit_modules.metrics import ADE, FDE
 
@@ -38,3 +40,38 @@ class SubsetValidation(L.Callback):
             logger.log_metrics({k: float(v) for k, v in values.items()}, step=step)
         trainer.callback_metrics.update(values)
         trainer.progress_bar_metrics["val_subset/fde"] = float(values["val_subset/fde"])
+
+
+class StepCheckpoint(ModelCheckpoint):
+    """``step-{step}.ckpt`` every N optimizer steps and ``last.ckpt``. At a step that also
+    validates, the save waits for the end of that validation: Lightning resumes past the
+    validation of the step it resumes from, so the state it restores must already hold it
+    (the best checkpoint's score and path, early stopping's count)."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._after_validation = False
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        every = self._every_n_train_steps
+        if every >= 1 and trainer.global_step % every == 0 and _validates_now(trainer):
+            self._after_validation = True
+            return
+        super().on_train_batch_end(trainer, pl_module, outputs, batch, batch_idx)
+
+    def on_validation_end(self, trainer, pl_module) -> None:
+        if self._after_validation and not trainer.sanity_checking:
+            self._after_validation = False
+            candidates = self._monitor_candidates(trainer)
+            self._save_topk_checkpoint(trainer, candidates)
+            self._save_last_checkpoint(trainer, candidates)
+            return
+        super().on_validation_end(trainer, pl_module)
+
+
+def _validates_now(trainer) -> bool:
+    """Whether the fit loop validates after the current training batch (its own rule)."""
+    loop = trainer.fit_loop
+    return bool(trainer.enable_validation) and loop.epoch_loop._should_check_val_fx(
+        loop._data_fetcher
+    )

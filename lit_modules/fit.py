@@ -11,6 +11,7 @@ limit, plateau early stopping, the best checkpoint by validation FDE, and resumi
 
 from __future__ import annotations
 
+import csv
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +23,7 @@ from lightning.pytorch.loggers import CSVLogger
 
 from datamodules.datamodule import LMDriveDataModule
 from datamodules.errors import command
-from lit_modules.callbacks import SubsetValidation
+from lit_modules.callbacks import StepCheckpoint, SubsetValidation
 from lit_modules.config import ConfigError
 from lit_modules.models import looks_at_cameras
 from lit_modules.module import LadderModule
@@ -84,10 +85,17 @@ class LadderCLI(LightningCLI):
         root = Path(cfg.get("default_root_dir") or "runs/default")
         ckpt_dir = root / "checkpoints"
         callbacks = [
+            # A resumed run re-validates the step it resumes from and must overwrite that
+            # step's best.ckpt, not write best-v1.ckpt beside a stale best.ckpt.
             ModelCheckpoint(
-                dirpath=ckpt_dir, filename="best", monitor=MONITOR, mode="min", save_top_k=1
+                dirpath=ckpt_dir,
+                filename="best",
+                monitor=MONITOR,
+                mode="min",
+                save_top_k=1,
+                enable_version_counter=False,
             ),
-            ModelCheckpoint(
+            StepCheckpoint(
                 dirpath=ckpt_dir,
                 filename="step-{step}",
                 every_n_train_steps=run.checkpoint_every_n_steps,
@@ -101,11 +109,25 @@ class LadderCLI(LightningCLI):
         if run.subset_val_every_n_steps > 0:
             callbacks.append(SubsetValidation(run.subset_val_every_n_steps))
         if cfg.get("logger") in (None, True):
+            kept = _rows_before_resume(root, run.resume)
             kwargs["logger"] = CSVLogger(str(root), name="", version="")
+            kwargs["logger"].experiment.metrics[:0] = kept
         callbacks = [
             self._get(self.config_init, c) for c in self._parser(self.subcommand).callback_keys
         ] + callbacks
         return self._instantiate_trainer({**cfg, **kwargs}, callbacks)
+
+
+def _rows_before_resume(root: Path, resume: bool) -> list[dict]:
+    """The ``metrics.csv`` rows a resumed run keeps (those logged before the step of its
+    ``last.ckpt``; the later ones it logs again): the CSV logger starts the file afresh."""
+    last, logged = root / "checkpoints" / "last.ckpt", root / "metrics.csv"
+    if not (resume and last.exists() and logged.exists()):
+        return []
+    step = torch.load(last, map_location="cpu", weights_only=False, mmap=True)["global_step"]
+    with logged.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    return [{k: v for k, v in r.items() if v != ""} for r in rows if int(r["step"]) < step]
 
 
 def build_cli(args: list[str] | None = None) -> LadderCLI:

@@ -240,3 +240,51 @@ def test_a_fit_killed_mid_epoch_resumes_exactly(dataset, tmp_path):
     assert a["global_step"] == b["global_step"] == 15
     for k, v in a["state_dict"].items():
         assert torch.equal(v, b["state_dict"][k]), (k, kill_at)
+
+
+def test_a_fit_killed_after_a_validation_keeps_its_best_checkpoint(dataset, tmp_path):
+    """Checkpoint and validation every 5 steps, SIGKILL between two of them: the resumed fit
+    has the same validation history and the same best.ckpt as a fit that never stopped
+    (the checkpoint a run resumes from already holds that step's validation)."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+
+    def fit_cmd(run, *extra):
+        cmd = [sys.executable, "-m", "lit_modules.fit"]
+        cmd += ["--config", str(config_path("plain_wp", "cpu")), "--data.root", str(dataset)]
+        cmd += ["--trainer.default_root_dir", str(run), *SMALL]
+        cmd += ["--trainer.max_steps", "15", "--trainer.val_check_interval", "5"]
+        cmd += ["--run.checkpoint_every_n_steps", "5", "--run.subset_val_every_n_steps", "0"]
+        cmd += ["--data.sample_interval", "2", *extra]
+        return subprocess.run(cmd, cwd=root, capture_output=True, text=True, timeout=600)
+
+    def validations(run):
+        rows = (run / "metrics.csv").read_text().splitlines()
+        head = rows[0].split(",")
+        col, step = head.index("val/fde"), head.index("step")
+        return [(r.split(",")[step], r.split(",")[col]) for r in rows[1:] if r.split(",")[col]]
+
+    whole = fit_cmd(tmp_path / "whole")
+    assert whole.returncode == 0, whole.stderr[-2000:]
+    killer = {"class_path": "tests.kill_probe.KillAtStep", "init_args": {"step": 7}}
+    assert fit_cmd(tmp_path / "killed", "--trainer.callbacks+", json.dumps(killer)).returncode
+    resumed = fit_cmd(tmp_path / "killed")
+    assert resumed.returncode == 0 and "resuming from" in resumed.stdout, resumed.stderr[-2000:]
+    a, b = (tmp_path / r / "checkpoints" for r in ("whole", "killed"))
+    assert sorted(p.name for p in a.iterdir()) == sorted(p.name for p in b.iterdir())
+    assert len(validations(tmp_path / "whole")) == 3
+    assert validations(tmp_path / "killed") == validations(tmp_path / "whole")
+    best_a = torch.load(a / "best.ckpt", weights_only=False)
+    best_b = torch.load(b / "best.ckpt", weights_only=False)
+    assert best_a["global_step"] == best_b["global_step"]
+    for k, v in best_a["state_dict"].items():
+        assert torch.equal(v, best_b["state_dict"][k]), k
+    # The fit reports the same best score ("best checkpoint (val FDE … m): PATH").
+    assert (
+        whole.stdout.splitlines()[-1].split(": ")[0]
+        == (resumed.stdout.splitlines()[-1].split(": ")[0])
+    )
