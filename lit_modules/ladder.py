@@ -6,8 +6,8 @@ seed (every row of a seed before the next seed's, the teacher-aligned and shuffl
 rows last within a seed, started as soon as the export exists), so an interrupted ladder
 leaves whole seeds to publish (``reports publish --seeds``); each run's best
 checkpoint (by validation FDE) evaluates the test split exactly once; then the analysis
-(``python -m reports analyze``) writes ``DIR/results.json``. Runs are subprocesses of
-``python -m lit_modules.fit`` under ``DIR/runs/<config>/seed<s>``: a finished run is
+(``python -m reports analyze`` over the ladder's seeds) writes ``DIR/results.json``. Runs
+are subprocesses of ``python -m lit_modules.fit`` under ``DIR/runs/<config>/seed<s>``: a finished run is
 skipped, a run killed half-way resumes from its ``last.ckpt``. Arguments after ``--`` go
 to every ``fit`` call. Locally ``--jobs`` runs go side by side (default: the machine's CPUs
 divided by the preset's CPUs per run).
@@ -323,6 +323,8 @@ class Ladder:
                 str(self.out / "results.json"),
                 "--split",
                 self.split,
+                "--seeds",  # this run's seeds: other seeds' records in DIR may be incomplete
+                *map(str, self.seeds),
             ],
             capture_output=True,
             text=True,

@@ -12,7 +12,7 @@ from lit_modules import evaluate
 from lit_modules.ladder import DONE, Ladder, needs_teacher, resolve_configs
 from lit_modules.presets import config_path
 from tests.conftest import LADDER_CONFIGS as CONFIGS
-from tests.conftest import run_ladder
+from tests.conftest import ladder_args, run_ladder
 
 
 def test_ladder_runs_everything_once_and_analyses(ladder, capsys):
@@ -60,6 +60,24 @@ def test_runs_go_seed_by_seed_with_the_teacher_rows_last_in_each_seed(tmp_path):
     for seed in (0, 1, 2):
         gated = [needs_teacher(c) for c, s in order if s == seed]
         assert gated == sorted(gated) and any(gated) and not all(gated)
+
+
+def test_a_ladder_over_some_seeds_analyses_those_seeds(ladder, tmp_path):
+    """A ladder run for seed 1 alone, in a folder that also holds seed 0, writes results
+    over seed 1 (other seeds' records in the folder may be incomplete)."""
+    import shutil
+
+    from lit_modules.ladder import main
+
+    root, out, _ = ladder
+    copy = tmp_path / "ladder"
+    shutil.copytree(out, copy)
+    args = ladder_args(root, copy)
+    at = args.index("--seeds")
+    args[at + 1 : at + 3] = ["1"]
+    assert main(args) == 0
+    assert json.loads((copy / "results.json").read_text())["meta"]["seeds"] == [1]
+    assert json.loads((out / "results.json").read_text())["meta"]["seeds"] == [0, 1]
 
 
 def test_records_schema_and_test_once(ladder, tmp_path, capsys):
