@@ -20,6 +20,7 @@ import torch
 from lightning.pytorch.callbacks import EarlyStopping, ModelCheckpoint
 from lightning.pytorch.cli import LightningCLI
 from lightning.pytorch.loggers import CSVLogger
+from lightning.pytorch.utilities import rank_zero_only
 
 from datamodules.datamodule import LMDriveDataModule
 from datamodules.errors import command
@@ -109,9 +110,9 @@ class LadderCLI(LightningCLI):
         if run.subset_val_every_n_steps > 0:
             callbacks.append(SubsetValidation(run.subset_val_every_n_steps))
         if cfg.get("logger") in (None, True):
-            kept = _rows_before_resume(root, run.resume)
             kwargs["logger"] = CSVLogger(str(root), name="", version="")
-            kwargs["logger"].experiment.metrics[:0] = kept
+            if rank_zero_only.rank == 0:  # the logger writes on rank zero only
+                kwargs["logger"].experiment.metrics[:0] = _rows_before_resume(root, run.resume)
         callbacks = [
             self._get(self.config_init, c) for c in self._parser(self.subcommand).callback_keys
         ] + callbacks
