@@ -86,8 +86,8 @@ class LadderCLI(LightningCLI):
         root = Path(cfg.get("default_root_dir") or "runs/default")
         ckpt_dir = root / "checkpoints"
         callbacks = [
-            # A resumed run re-validates the step it resumes from and must overwrite that
-            # step's best.ckpt, not write best-v1.ckpt beside a stale best.ckpt.
+            # Overwritten in place: a best.ckpt newer than the last.ckpt a run resumes from
+            # is replaced by the resumed run's next best, never left beside a best-v1.ckpt.
             ModelCheckpoint(
                 dirpath=ckpt_dir,
                 filename="best",

@@ -7,9 +7,9 @@ rows last within a seed, started as soon as the export exists), so an interrupte
 leaves whole seeds to publish (``reports publish --seeds``); each run's best
 checkpoint (by validation FDE) evaluates the test split exactly once; then the analysis
 (``python -m reports analyze`` over the ladder's seeds) writes ``DIR/results.json``. Runs
-are subprocesses of ``python -m lit_modules.fit`` under ``DIR/runs/<config>/seed<s>``: a finished run is
-skipped, a run killed half-way resumes from its ``last.ckpt``. Arguments after ``--`` go
-to every ``fit`` call. Locally ``--jobs`` runs go side by side (default: the machine's CPUs
+are subprocesses of ``python -m lit_modules.fit`` under ``DIR/runs/<config>/seed<s>``: a
+finished run is skipped, a run killed half-way resumes from its ``last.ckpt``. Arguments
+after ``--`` go to every ``fit`` call. Locally ``--jobs`` runs go side by side (default: the machine's CPUs
 divided by the preset's CPUs per run).
 
 With ``--ray`` every (config, seed) fit and its evaluation is one Ray task declaring the
