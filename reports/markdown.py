@@ -24,6 +24,11 @@ def _pct(v: float | None) -> str:
     return DASH if v is None else f"{100 * v:.1f} %"
 
 
+def _change(reduction: float) -> str:
+    """A relative FDE reduction in words, so a loss reads as "higher", not "-x % lower"."""
+    return f"{_pct(abs(reduction))} {'lower' if reduction >= 0 else 'higher'}"
+
+
 def _pm(mean: float, std: float | None) -> str:
     return f"{mean:.3f}" + (f" ± {std:.3f}" if std is not None else "")
 
@@ -89,8 +94,8 @@ def vs_control(results: dict) -> str:
         red = (fde[ctrl] - fde[c]) / fde[ctrl]
         paper = PAPER_VS_CONTROL.get(c)
         out.append(
-            f"- `{c}` vs `{ctrl}`: FDE {fde[c]:.3f} vs {fde[ctrl]:.3f} m, {_pct(red)} lower"
-            + (f" (paper: {_pct(paper)} lower)" if paper is not None else "")
+            f"- `{c}` vs `{ctrl}`: FDE {fde[c]:.3f} vs {fde[ctrl]:.3f} m, {_change(red)}"
+            + (f" (paper: {_change(paper)})" if paper is not None else "")
         )
     return "\n".join(out)
 

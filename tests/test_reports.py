@@ -213,3 +213,24 @@ def test_seeds_every_row_has_while_later_seeds_run(ladder, tmp_path, capsys):
     row = next(x for x in capsys.readouterr().out.splitlines() if "(`plain_wp`)" in x)
     assert row.split("|")[2].strip() == (f"{val:.3f}" if val is not None else "–")
     assert "seeds 0" in text and "| gate |" in text
+
+
+def test_a_row_worse_than_its_control_reads_higher_not_a_negative_reduction() -> None:
+    from reports.markdown import vs_control
+
+    results = {
+        "main": [
+            {"config": "ru_sidecar", "fde_mean": 2.2},
+            {"config": "wp_student", "fde_mean": 2.0},
+            {"config": "ru_no_dyn", "fde_mean": 1.5},
+        ],
+        "route_paired_vs_control": [
+            {"config": "ru_sidecar", "baseline": "wp_student"},
+            {"config": "ru_no_dyn", "baseline": "wp_student"},
+        ],
+    }
+    worse, better = vs_control(results).splitlines()
+    assert worse == (
+        "- `ru_sidecar` vs `wp_student`: FDE 2.200 vs 2.000 m, 10.0 % higher (paper: 28.7 % lower)"
+    )
+    assert better == "- `ru_no_dyn` vs `wp_student`: FDE 1.500 vs 2.000 m, 25.0 % lower"
