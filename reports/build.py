@@ -166,9 +166,18 @@ def _gallery(sets, config: str, out: Path, per_kind: int) -> list[dict]:
 
 
 def build_report(
-    results_path: Path, records_dir: Path, out: Path, gallery: int = 2, name: str | None = None
+    results_path: Path,
+    records_dir: Path,
+    out: Path,
+    gallery: int = 2,
+    name: str | None = None,
+    source: Path | None = None,
 ) -> Path:
+    """The report of ``results_path`` into ``out/name``; ``source`` is the results file the
+    report names as its origin when it is built from a copy (``publish`` builds in a
+    temporary folder that is renamed into place)."""
     results_path, records_dir, out = Path(results_path), Path(records_dir), Path(out)
+    source = Path(source) if source else results_path
     results = json.loads(results_path.read_text())
     name = name or results_path.parent.name or "experiment"
     out.mkdir(parents=True, exist_ok=True)
@@ -193,15 +202,13 @@ def build_report(
                 names=names,
                 gallery=items,
                 gallery_config=names.get(gallery_config, gallery_config),
-                source=str(results_path),
+                source=str(source),
                 closed_loop_media=media,
                 **_tables(results, names, configs),
             )
         )
         (tmp / "index.html").write_text(html)
-        (tmp / SUMMARY).write_text(
-            json.dumps(_summary(results, names, name, results_path), indent=1)
-        )
+        (tmp / SUMMARY).write_text(json.dumps(_summary(results, names, name, source), indent=1))
     write_index(out)
     return out / name / "index.html"
 

@@ -118,7 +118,14 @@ def publish(
             copy_records(folder, tmp / folder.name)
         results = analyze(tmp / "records", split, seeds)
         write_results(results, tmp / "results.json")
-        build_report(tmp / "results.json", tmp / "records", tmp / "report", gallery, out.name)
+        build_report(
+            tmp / "results.json",
+            tmp / "records",
+            tmp / "report",
+            gallery,
+            out.name,
+            source=out / "results.json",
+        )
         for name, data in kept.items():
             (tmp / name).write_bytes(data)
     return {

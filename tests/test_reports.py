@@ -129,7 +129,11 @@ def test_publish_needs_one_clean_commit_and_reproduces_the_results(ladder, tmp_p
     assert reports_main(args) == 0
     assert "revision abc123" in capsys.readouterr().out
     assert (dst / "recipe.md").read_text() == "frozen on validation\n"
-    assert (dst / "report" / "small" / "index.html").exists()
+    html = (dst / "report" / "small" / "index.html").read_text()
+    assert f"Built from <code>{dst / 'results.json'}</code>" in html  # not the temporary copy
+    assert json.loads((dst / "report" / "small" / "experiment.json").read_text())["source"] == str(
+        dst / "results.json"
+    )
     # Copied without loss: the same rows, and results.json recomputed from the copies
     # equals the analysis of the originals.
     for path in lad.glob("records/*.parquet"):
