@@ -110,6 +110,9 @@ def synthetic_batch(cfg: ModelConfig, b: int, device) -> dict:
             "actor_future_mask": torch.ones(b, a, 6, dtype=torch.bool),
             "lights": torch.randn(b, 8, 8, generator=g),
             "light_mask": torch.ones(b, 8, dtype=torch.bool),
+            "route": torch.cumsum(torch.full((b, 10, 2), 5.0), 1) * torch.tensor([1.0, 0.05]),
+            "route_mask": torch.ones(b, 10, dtype=torch.bool),
+            "route_scalars": torch.tensor([[20.0, 0.0, 50.0, 1.0]]).expand(b, 4).clone(),
         },
     }
     return {g_: {k: v.to(device) for k, v in grp.items()} for g_, grp in batch.items()}

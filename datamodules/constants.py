@@ -23,6 +23,14 @@ FUTURE_FEATURES = 6  # x, y, sin yaw, cos yaw, vx, vy
 EGO_FEATURES = 3  # speed, longitudinal acceleration, yaw rate
 MAX_LIGHTS = 8  # traffic lights of the privileged scene state, nearest stop line first
 LIGHT_FEATURES = 8  # stop-line x, y, sin yaw, cos yaw, red, yellow, green, governs the ego
+LIGHT_GOVERNS = 7  # the lights' "governs the ego" column
+# The planned route ahead of the privileged scene state (the road the cameras see): points
+# every ROUTE_SPACING_M along the route from the ego, and two distances along it, each
+# capped at ROUTE_HORIZON_M with a "none ahead" flag.
+ROUTE_POINTS = 10
+ROUTE_SPACING_M = 5.0
+ROUTE_HORIZON_M = ROUTE_POINTS * ROUTE_SPACING_M
+ROUTE_SCALARS = ("junction_m", "no_junction", "stop_line_m", "no_stop_line")
 # Per-frame interaction tags (analysis slices only, never model inputs).
 TAGS = ("lead_vehicle", "red_light", "vru_yield", "junction", "turn_command", "stopped", "free")
 STOPPED_MPS = 0.5
@@ -58,7 +66,7 @@ HIGH_RELEVANCE = 3.0  # the "high relevance score present" slice (project choice
 EGO_PATH_FRAMES = T * WAYPOINT_STRIDE  # hindsight ego path: the waypoint horizon, every frame
 MIN_VIEW_DEPTH_M = 0.1
 
-LABELS_VERSION = 2  # 2: traffic lights and interaction tags
+LABELS_VERSION = 3  # 2: traffic lights and interaction tags; 3: the route ahead
 
 GENERATOR_CONSTANTS = {
     "version": LABELS_VERSION,
@@ -81,6 +89,9 @@ GENERATOR_CONSTANTS = {
     "ego_path_frames": EGO_PATH_FRAMES,
     "max_actors": MAX_ACTORS,
     "max_lights": MAX_LIGHTS,
+    "route_points": ROUTE_POINTS,
+    "route_spacing_m": ROUTE_SPACING_M,
+    "route_scalars": list(ROUTE_SCALARS),
     "tags": list(TAGS),
     "stopped_mps": STOPPED_MPS,
     "min_view_depth_m": MIN_VIEW_DEPTH_M,

@@ -226,7 +226,8 @@ def _batch_buffer(shape: tuple[int, ...]) -> torch.Tensor:
     return torch.empty(0, dtype=torch.uint8).new(storage).view(shape)
 
 
-FRAME_SIDECAR_KEYS = ("lights", "light_mask")  # fixed-size per frame, no padding
+# Fixed-size per frame, no padding.
+FRAME_SIDECAR_KEYS = ("lights", "light_mask", "route", "route_mask", "route_scalars")
 _PADDED = (
     # key, fill, dtype, trailing shape
     ("actors", 0.0, np.float32, (ACTOR_FEATURES,)),

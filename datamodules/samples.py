@@ -38,7 +38,8 @@ class Targets(TypedDict):
 
 
 class Sidecar(TypedDict):
-    """S_t and the privileged scene state: training-only labels, 64 padded actor rows."""
+    """S_t and the privileged scene state (traffic lights, the route ahead): training-only
+    labels, 64 padded actor rows."""
 
     actors: torch.Tensor  # [A, 10] x, y, sin yaw, cos yaw, length, width, height, vx, vy, distance
     actor_class: torch.Tensor  # [A] 0 vehicle, 1 pedestrian, 2 cyclist
@@ -53,6 +54,9 @@ class Sidecar(TypedDict):
     actor_future_mask: torch.Tensor  # [A, T_a] bool
     lights: torch.Tensor  # [L, 8] stop line x, y, sin yaw, cos yaw, red, yellow, green, governs
     light_mask: torch.Tensor  # [L] bool
+    route: torch.Tensor  # [R, 2] the route ahead every 5 m from the ego, metres, ego frame
+    route_mask: torch.Tensor  # [R] bool, false past the route's end
+    route_scalars: torch.Tensor  # [4] junction m, none ahead, governing stop line m, none ahead
 
 
 INPUT_KEYS = tuple(Inputs.__annotations__)

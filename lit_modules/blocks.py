@@ -19,6 +19,10 @@ TARGET_SCALE = 25.0
 ACTOR_SCALE = (20.0, 20.0, 1.0, 1.0, 2.0, 2.0, 2.0, 5.0, 5.0, 20.0)
 FUTURE_SCALE = (20.0, 20.0, 1.0, 1.0, 5.0, 5.0)
 LIGHT_SCALE = (20.0, 20.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
+# The route ahead: its points' x, y, then the junction and stop-line distances beside their
+# "none ahead" flags (ROUTE_SCALARS).
+ROUTE_SCALE = (20.0, 20.0)
+ROUTE_SCALAR_SCALE = (20.0, 1.0, 20.0, 1.0)
 
 
 def gather_rows(x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:

@@ -43,6 +43,7 @@ class Interface:
 
 _ACTOR_TABLE = ("actors", "actor_class", "actor_mask")
 _LIGHTS = ("lights", "light_mask")
+_ROUTE = ("route", "route_mask", "route_scalars")
 INTERFACES: dict[str, Interface] = {
     i.name: i
     for i in (
@@ -53,9 +54,12 @@ INTERFACES: dict[str, Interface] = {
             has_slots=True,
             loss_terms=WAYPOINT_TERMS | TEACHER_TERMS | SIDECAR_TERMS,
         ),
-        # The privileged scene state: road users and traffic lights.
+        # The privileged scene state: road users, traffic lights and the route ahead.
         Interface(
-            "sim_state", False, looks_at_cameras=False, privileged_keys=(*_ACTOR_TABLE, *_LIGHTS)
+            "sim_state",
+            False,
+            looks_at_cameras=False,
+            privileged_keys=(*_ACTOR_TABLE, *_LIGHTS, *_ROUTE),
         ),
         # The paper's definition: road users only.
         Interface("sim_state_ru", False, looks_at_cameras=False, privileged_keys=_ACTOR_TABLE),
@@ -63,7 +67,13 @@ INTERFACES: dict[str, Interface] = {
             "sim_state_dyn",
             False,
             looks_at_cameras=False,
-            privileged_keys=(*_ACTOR_TABLE, "actor_future", "actor_future_mask", *_LIGHTS),
+            privileged_keys=(
+                *_ACTOR_TABLE,
+                "actor_future",
+                "actor_future_mask",
+                *_LIGHTS,
+                *_ROUTE,
+            ),
         ),
         Interface(
             "oracle", False, looks_at_cameras=False, privileged_keys=(*_ACTOR_TABLE, "selected")

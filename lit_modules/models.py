@@ -19,6 +19,8 @@ from datamodules.constants import (
     FUTURE_FEATURES,
     LIGHT_FEATURES,
     N_CLASSES,
+    ROUTE_POINTS,
+    ROUTE_SCALARS,
     VELOCITY_SCALE_MPS,
     WAYPOINT_STEP_S,
 )
@@ -28,6 +30,8 @@ from lit_modules.blocks import (
     EGO_ROUTE_DIM,
     FUTURE_SCALE,
     LIGHT_SCALE,
+    ROUTE_SCALAR_SCALE,
+    ROUTE_SCALE,
     Conditioning,
     Planner,
     decoder_stack,
@@ -166,23 +170,41 @@ class StudentModel(WaypointModel):
         }
 
 
-@register_model("sim_state", use_lights=True)
+@register_model("sim_state", use_lights=True, use_route=True)
 @register_model("sim_state_ru")
-@register_model("sim_state_dyn", use_futures=True, use_lights=True)
+@register_model("sim_state_dyn", use_futures=True, use_lights=True, use_route=True)
 class SimStateModel(WaypointModel):
     """φ_obj(A_t): the exact actor table as tokens for the same conditioning and planner
     (non-deployable). With ``use_lights`` the privileged table also holds the traffic
     lights (stop line, state, whether it governs the ego), as LMDrive logs them; with
-    ``use_futures`` the actors' true futures (the actor-dynamics diagnostic)."""
+    ``use_route`` the route ahead the cameras see (its points, the distances to the next
+    junction and to the governing stop line); with ``use_futures`` the actors' true
+    futures (the actor-dynamics diagnostic).
 
-    def __init__(self, cfg: ModelConfig, use_futures: bool = False, use_lights: bool = False):
+    The route is one token, from the whole normalised route (points zeroed past its end,
+    beside the mask) and its distances: the waypoints follow the route's shape, which one
+    token hands the planner whole, where per-point tokens would reach it only as an
+    attention-weighted average. It is never padded: a frame without a route (all points
+    invalid, both distances "none ahead") says so in the token itself.
+    """
+
+    def __init__(
+        self,
+        cfg: ModelConfig,
+        use_futures: bool = False,
+        use_lights: bool = False,
+        use_route: bool = False,
+    ):
         super().__init__(cfg)
         d = cfg.planner.hidden
-        self.use_futures, self.use_lights = use_futures, use_lights
+        self.use_futures, self.use_lights, self.use_route = use_futures, use_lights, use_route
         extra = cfg.actor_horizon * (FUTURE_FEATURES + 1) if use_futures else 0
         self.phi = mlp([ACTOR_FEATURES + N_CLASSES + extra, d, d], cfg.planner.dropout)
         if use_lights:
             self.phi_light = mlp([LIGHT_FEATURES, d, d], cfg.planner.dropout)
+        if use_route:
+            route_dim = 3 * ROUTE_POINTS + len(ROUTE_SCALARS)
+            self.phi_route = mlp([route_dim, d, d], cfg.planner.dropout)
         self.rho = Conditioning(d, cfg.planner.dropout)
         self.planner = Planner(cfg.planner, cfg.horizon)
 
@@ -199,6 +221,13 @@ class SimStateModel(WaypointModel):
             feats += [(future * m[..., None]).flatten(2), m]
         return self.phi(torch.cat(feats, dim=-1))
 
+    def route_token(self, route, route_mask, route_scalars) -> torch.Tensor:
+        """``[B, 1, d]``: the route ahead as one token (see the class docstring)."""
+        m = route_mask.to(route.dtype)
+        points = route / route.new_tensor(ROUTE_SCALE) * m[..., None]
+        scalars = route_scalars / route.new_tensor(ROUTE_SCALAR_SCALE)
+        return self.phi_route(torch.cat([points.flatten(1), m, scalars], dim=-1))[:, None]
+
     def forward(
         self,
         images,
@@ -212,6 +241,9 @@ class SimStateModel(WaypointModel):
         actor_future_mask=None,
         lights=None,
         light_mask=None,
+        route=None,
+        route_mask=None,
+        route_scalars=None,
     ) -> WaypointOutput:
         del images  # the simulator-state path does not look at the cameras
         q = self.rho(ego, command, target_point)
@@ -220,6 +252,9 @@ class SimStateModel(WaypointModel):
         if self.use_lights:
             tok = torch.cat([tok, self.phi_light(lights / lights.new_tensor(LIGHT_SCALE))], dim=1)
             pad = torch.cat([pad, ~light_mask], dim=1)
+        if self.use_route:
+            tok = torch.cat([tok, self.route_token(route, route_mask, route_scalars)], dim=1)
+            pad = torch.cat([pad, pad.new_zeros(pad.shape[0], 1)], dim=1)
         wp, c = self.planner(q, tok, pad=pad)
         return {"waypoints": wp, "latent": c}
 

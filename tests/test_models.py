@@ -64,6 +64,10 @@ def batch(b: int = 3, a: int = 64, seed: int = 0, teacher: bool = False) -> dict
             "actor_future_mask": torch.rand(b, a, 6, generator=g) > 0.3,
             "lights": torch.randn(b, 8, 8, generator=g),
             "light_mask": torch.rand(b, 8, generator=g) > 0.5,
+            "route": torch.cumsum(torch.full((b, 10, 2), 5.0), 1) * torch.tensor([1.0, 0.1]),
+            "route_mask": torch.arange(10).expand(b, 10)
+            < torch.tensor([10, 4, 0][:b] + [10] * max(0, b - 3))[:, None],
+            "route_scalars": torch.tensor([[12.0, 0.0, 50.0, 1.0]] * b),
         },
     }
     out["targets"]["waypoint_mask"][1, 4:] = False
@@ -289,6 +293,32 @@ def test_oracle_uses_the_sidecar_selection():
     assert torch.allclose(out1["waypoints"], run(model, b2)["waypoints"])
     b2["sidecar"]["actors"][0, 0] += 100.0
     assert not torch.allclose(out1["waypoints"], run(model, b2)["waypoints"])
+
+
+@pytest.mark.parametrize("config_id", ["sim_state", "sim_state_dyn", "sim_state_ru"])
+def test_the_route_ahead_reaches_sim_state_but_not_the_road_users_only_row(config_id):
+    """``sim_state`` (and its dynamics diagnostic) read the route ahead; ``sim_state_ru``,
+    the paper's road-users-only definition, neither takes nor reads it."""
+    model = build_model(cfg_for(config_id)).eval()
+    takes = "route" in model.cfg.capabilities.privileged_keys
+    assert takes == (config_id != "sim_state_ru")
+    b = batch()
+    out = run(model, b)["waypoints"]
+    for key, change in (
+        ("route", lambda x: x * torch.tensor([1.0, -3.0])),
+        ("route_scalars", lambda x: x * 0.5),
+    ):
+        b2 = batch()
+        b2["sidecar"][key] = change(b2["sidecar"][key])
+        changed = ~torch.isclose(out, run(model, b2)["waypoints"]).flatten(1).all(1)
+        # Sample 2 has no valid route point: its (zeroed) points do not matter.
+        expected = [takes, takes, takes and key == "route_scalars"]
+        assert changed.tolist() == expected, key
+    if takes:
+        # The route is one token that is never padded, beside the actor and light tokens.
+        assert model.route_token(
+            b["sidecar"]["route"], b["sidecar"]["route_mask"], b["sidecar"]["route_scalars"]
+        ).shape == (3, 1, 32)
 
 
 def test_losses_by_hand_with_a_partial_mask():

@@ -191,9 +191,11 @@ def test_the_papers_generator_constants_by_value():
         "ego_path_frames": 30,
         "max_actors": 64,
         "max_lights": 8,
+        "route_points": 10,
+        "route_spacing_m": 5.0,
         "stopped_mps": 0.5,
         "min_view_depth_m": 0.1,
     }
     assert {k: GENERATOR_CONSTANTS[k] for k in project} == project
-    assert generator_hash() == "a19472837d2bfa97"
+    assert generator_hash() == "eec3b3beb90b9710"
     assert generator_hash({**GENERATOR_CONSTANTS, "w_o": 0.6}) != generator_hash()

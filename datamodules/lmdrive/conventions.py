@@ -47,6 +47,10 @@ class RoadOption(IntEnum):
     CHANGELANERIGHT = 6
 
 
+# The options a route carries through (and, in the simulator, before) a junction.
+JUNCTION_OPTIONS = frozenset({RoadOption.LEFT, RoadOption.RIGHT, RoadOption.STRAIGHT})
+
+
 def normalize_command(value: int | float | None) -> RoadOption:
     """VOID, missing or unknown commands become LANEFOLLOW, as LMDrive's loader does."""
     try:

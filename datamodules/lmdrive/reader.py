@@ -142,6 +142,7 @@ class EgoTrack:
     command: np.ndarray  # [n] RoadOption 1..6
     target_gps: np.ndarray  # [n, 2]
     route_gps: list[np.ndarray]  # per frame: future_waypoints [k, 2] (map route points)
+    route_option: list[np.ndarray]  # per frame: their RoadOption [k] (VOID -> LANEFOLLOW)
 
     @property
     def yaw_world(self) -> np.ndarray:
@@ -183,11 +184,13 @@ def ego_track(measurements: list[dict], path: Path) -> EgoTrack:
                 for m in measurements
             ]
         )
-        route = [
-            np.asarray([p[:2] for p in m.get("future_waypoints", [])], dtype=np.float64).reshape(
-                -1, 2
+        future = [m.get("future_waypoints") or [] for m in measurements]
+        route = [np.asarray([p[:2] for p in f], dtype=np.float64).reshape(-1, 2) for f in future]
+        route_option = [
+            np.array(
+                [int(normalize_command(p[2] if len(p) > 2 else None)) for p in f], dtype=np.int64
             )
-            for m in measurements
+            for f in future
         ]
     except (KeyError, TypeError, ValueError) as exc:
         raise DataError(
@@ -201,7 +204,7 @@ def ego_track(measurements: list[dict], path: Path) -> EgoTrack:
         accel[1:] = np.diff(speed) * FRAME_RATE_HZ
         dtheta = (np.diff(theta) + math.pi) % (2 * math.pi) - math.pi
         yaw_rate[1:] = -dtheta * FRAME_RATE_HZ
-    return EgoTrack(gps, world, theta, speed, accel, yaw_rate, command, target, route)
+    return EgoTrack(gps, world, theta, speed, accel, yaw_rate, command, target, route, route_option)
 
 
 @dataclass

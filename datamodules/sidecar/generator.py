@@ -46,6 +46,7 @@ from datamodules.lmdrive.reader import (
 )
 from datamodules.sidecar.image_labels import mask_boxes, project_boxes
 from datamodules.sidecar.relevance import COMPONENTS, relevance
+from datamodules.sidecar.route_ahead import RouteAhead, route_ahead_labels
 
 LABEL_DIR = "sidecar_labels"
 HEADER = "header.json"
@@ -61,6 +62,9 @@ FRAME_ARRAYS = (
     "actor_offset",
     "lights",
     "light_mask",
+    "route",
+    "route_mask",
+    "route_scalars",
     "tags",
 )
 ACTOR_ARRAYS = (
@@ -187,6 +191,13 @@ class RouteLabeler:
             )
             mask[r] = True
         return table, mask
+
+    def route_table(self, t: int, lights: np.ndarray, light_mask: np.ndarray) -> RouteAhead:
+        """Frame ``t``'s route ahead (``future_waypoints`` in its ego frame), with the
+        governing light's stop line from its light table."""
+        tr = self.track
+        points = tr.to_ego(t, tr.route_gps[t]) if len(tr.route_gps[t]) else np.zeros((0, 2))
+        return route_ahead_labels(points, tr.route_option[t], lights, light_mask)
 
     def tags(self, t: int) -> np.ndarray:
         """The frame's interaction tags (``TAGS``): the simulator's own flags where the route
@@ -355,6 +366,7 @@ def build_route_labels(route: Route, labels_root: Path | None = None) -> dict:
     ok, bad = labeler.frame_ok()
     frames = [labeler.frame(t) for t in range(n)]
     lights = [labeler.light_table(t) for t in range(n)]
+    routes = [labeler.route_table(t, *lights[t]) for t in range(n)]
     counts = np.array([len(f.actors.ids) for f in frames], dtype=np.int64)
     offset = np.concatenate([[0], np.cumsum(counts)])
     arrays = {
@@ -367,6 +379,9 @@ def build_route_labels(route: Route, labels_root: Path | None = None) -> dict:
         "actor_offset": offset,
         "lights": np.stack([lt[0] for lt in lights]).astype(np.float32),
         "light_mask": np.stack([lt[1] for lt in lights]),
+        "route": np.stack([r.points for r in routes]).astype(np.float32),
+        "route_mask": np.stack([r.mask for r in routes]),
+        "route_scalars": np.stack([r.scalars for r in routes]).astype(np.float32),
         "tags": np.stack([labeler.tags(t) for t in range(n)]),
         "actor_id": np.array([a for f in frames for a in f.actors.ids], dtype="U24"),
         "actors": _cat([f.features for f in frames], (ACTOR_FEATURES,), np.float32),
