@@ -1,5 +1,6 @@
-"""Training throughput of the ladder's models: samples/s and peak memory per preset, on
-synthetic batches and with the real loader, and their ratio.
+"""Training throughput of the ladder's models: samples/s, where a step's time goes, model
+FLOPs per sample and the achieved fraction of the machine's peak (MFU), for today's step
+and the faster recipes, measured in one run.
 
 Times full optimizer steps (forward, every active loss, backward, clipping, AdamW):
 
@@ -11,15 +12,26 @@ Times full optimizer steps (forward, every active loss, backward, clipping, Adam
   folder); the loader's start-up and prefetch are discarded as warm-up;
 * ``jpeg``: the same loader decoding JPEGs on every step (the cache off).
 
-Every config runs in its own subprocess, so peak memory is per configuration; inside it
-the modes train the same model in interleaved rounds (synthetic, cache, synthetic, cache,
-...) and the median round is reported, so the ratio is not at the mercy of a shared
-machine's drift between processes. On a GPU it also counts the FLOPs of one step (torch's
-FlopCounterMode) and reports the achieved fraction of the device's dense bf16 peak; for
-the loader modes, the share of step time spent waiting for data.
+A *variant* is a step recipe: ``today`` (the step as the published ladder ran it: the
+preset's encoder, AdamW's per-parameter loop), ``preset`` (the preset as it stands: fused
+AdamW and its encoder), and either with ``+`` modifiers: ``+backbone=<timm name>``,
+``+loop`` (per-parameter AdamW), ``+compile`` (``torch.compile``, inductor; its compile
+time is reported apart). Every (config, variant) runs in its own subprocess with the same
+thread count, so peak memory is per run; inside it the modes train the same model in
+interleaved rounds and the median round is reported. The first variant is the baseline of
+the ratios.
 
-    python benchmarks/train_throughput.py [--preset cpu|paper|both] [--configs ru_sidecar plain_wp]
-        [--modes synthetic cache] [--steps 20] [--rounds 3] [--data DIR] [--routes 6]
+Each step is split into batch assembly (waiting for the loader), encoder forward, the rest
+of the forward (planner and heads), losses, backward and optimizer (clipping, step). FLOPs
+are counted with torch's ``FlopCounterMode`` over one full step; its convolution-backward
+formula ignores ``groups`` for the weight gradient (a depthwise convolution's is counted
+``channels`` times over), so a groups-aware formula replaces it. On a CPU, the peak is a
+dense fp32 matmul timed in the same process with the same threads; on a GPU, the device's
+dense bf16 peak from its datasheet.
+
+    python benchmarks/train_throughput.py [--preset cpu|paper|both] [--configs plain_wp ...]
+        [--variants today preset ...] [--modes synthetic cache] [--threads 1] [--steps 20]
+        [--rounds 3] [--data DIR] [--routes 6]
 """
 
 from __future__ import annotations
@@ -27,22 +39,29 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import os
 import resource
 import subprocess
 import sys
 import time
+from collections import defaultdict
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 
 import torch
-from torch.utils.flop_counter import FlopCounterMode
+from torch.utils.flop_counter import FlopCounterMode, conv_flop_count
 
 from lit_modules.config import EncoderConfig, LossWeights, ModelConfig, PlannerConfig
 from lit_modules.losses import compute_losses
 from lit_modules.models import build_model, privileged_inputs
+from lit_modules.module import adamw
 from lit_modules.presets import PRESETS, render
 
 MODES = ("synthetic", "cache", "jpeg")
+PHASES = ("data", "encoder", "planner_heads", "losses", "backward", "optimizer")
+# The encoder of the step the published ladder ran, per preset.
+TODAY_BACKBONE = {"cpu": "mobilenetv3_small_050", "paper": "convnext_tiny"}
 # Dense bf16 tensor-core peaks (TFLOP/s) by device-name fragment.
 BF16_PEAK_TFLOPS = {
     "H100": 989.0,
@@ -73,21 +92,42 @@ def model_config(config_id: str, preset: str) -> tuple[ModelConfig, dict]:
     return cfg, d
 
 
+def parse_variant(variant: str, preset: str) -> tuple[dict, list[str]]:
+    """A variant's settings: ``backbone``, ``fused`` (AdamW) and ``compile``."""
+    base, *mods = variant.split("+")
+    if base not in ("today", "preset"):
+        raise SystemExit(f"unknown variant {variant!r}: start with today or preset")
+    settings = {"backbone": None, "fused": base == "preset", "compile": False}
+    if base == "today":
+        settings["backbone"] = TODAY_BACKBONE[preset]
+    for mod in mods:
+        key, _, value = mod.partition("=")
+        if key == "backbone" and value:
+            settings["backbone"] = value
+        elif key == "loop":
+            settings["fused"] = False
+        elif key == "fused":
+            settings["fused"] = True
+        elif key == "compile":
+            settings["compile"] = True
+        else:
+            raise SystemExit(f"unknown variant modifier {mod!r} in {variant!r}")
+    return settings, mods
+
+
 def synthetic_batch(cfg: ModelConfig, b: int, device) -> dict:
     w, h = cfg.encoder.image_size
     a = 64
     g = torch.Generator().manual_seed(0)
     mask = torch.zeros(b, a, dtype=torch.bool)
     mask[:, :20] = True
+    images = torch.randint(
+        0, 255, (b, cfg.encoder.history, cfg.encoder.views, 3, h, w), dtype=torch.uint8, generator=g
+    )
     batch = {
         "inputs": {
-            "images": torch.randint(
-                0,
-                255,
-                (b, cfg.encoder.history, cfg.encoder.views, 3, h, w),
-                dtype=torch.uint8,
-                generator=g,
-            ),
+            # The loader's layout: channels-last per image.
+            "images": images.permute(0, 1, 2, 4, 5, 3).contiguous().permute(0, 1, 2, 5, 3, 4),
             "ego": torch.rand(b, 3, generator=g) * 5,
             "command": torch.randint(1, 7, (b,), generator=g),
             "target_point": torch.rand(b, 2, generator=g) * 20,
@@ -118,18 +158,88 @@ def synthetic_batch(cfg: ModelConfig, b: int, device) -> dict:
     return {g_: {k: v.to(device) for k, v in grp.items()} for g_, grp in batch.items()}
 
 
-def step_fn(model, cfg, opt, batch, autocast):
-    def step():
+class PhaseClock:
+    """Seconds per phase of a step; the encoder's forward is timed by hooks on it."""
+
+    def __init__(self, device: torch.device, encoder: torch.nn.Module | None):
+        self.sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
+        self.seconds: dict[str, float] = defaultdict(float)
+        self._t0 = 0.0
+        if encoder is not None:
+            encoder.register_forward_pre_hook(self._encoder_start)
+            encoder.register_forward_hook(self._encoder_end)
+
+    def _encoder_start(self, *_):
+        self.sync()
+        self._t0 = time.perf_counter()
+
+    def _encoder_end(self, *_):
+        self.sync()
+        self.seconds["encoder"] += time.perf_counter() - self._t0
+
+    @contextlib.contextmanager
+    def phase(self, name: str):
+        self.sync()
+        t0 = time.perf_counter()
+        yield
+        self.sync()
+        self.seconds[name] += time.perf_counter() - t0
+
+    def take(self) -> dict[str, float]:
+        out = dict(self.seconds)
+        self.seconds.clear()
+        return out
+
+
+def make_step(model, forward, cfg, opt, clock: PhaseClock, autocast):
+    """One optimizer step as the LightningModule and Trainer run it, timed by phase."""
+
+    def step(batch: dict) -> None:
         with autocast():
-            priv = privileged_inputs(cfg, batch["sidecar"]) if not cfg.deployable else {}
-            out = model.predict(batch["inputs"], **priv)
-            loss = compute_losses(out, batch, cfg.losses)["total"]
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
-        opt.step()
+            with clock.phase("forward"):
+                priv = privileged_inputs(cfg, batch["sidecar"]) if not cfg.deployable else {}
+                out = forward(batch["inputs"], priv)
+            with clock.phase("losses"):
+                loss = compute_losses(out, batch, cfg.losses)["total"]
+        with clock.phase("backward"):
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+        with clock.phase("optimizer"):
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+            opt.step()
 
     return step
+
+
+def grouped_conv_backward_flop(
+    grad_out_shape, x_shape, w_shape, _bias, _stride, _padding, _dilation, transposed,
+    _output_padding, _groups, output_mask, out_shape, **kwargs
+) -> int:  # fmt: skip
+    """Convolution backward: the input and the weight gradient each cost what the forward
+    does (``w_shape`` already divides the input channels by the groups)."""
+    forward = conv_flop_count(x_shape, w_shape, grad_out_shape, transposed)
+    return forward * (int(output_mask[0]) + int(output_mask[1]))
+
+
+def step_flops(step, batch) -> int:
+    with FlopCounterMode(
+        display=False,
+        custom_mapping={torch.ops.aten.convolution_backward: grouped_conv_backward_flop},
+    ) as counter:
+        step(batch)
+    return counter.get_total_flops()
+
+
+def matmul_peak_flops(device: torch.device, n: int = 1024, seconds: float = 1.5) -> float:
+    """Dense fp32 matmul FLOP/s with the current threads: the CPU's practical peak."""
+    a = torch.randn(n, n, device=device)
+    b = torch.randn(n, n, device=device)
+    a @ b
+    reps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        a @ b
+        reps += 1
+    return 2 * n**3 * reps / (time.perf_counter() - t0)
 
 
 def _to(batch: dict, device) -> dict:
@@ -185,28 +295,39 @@ def batch_sources(
     return sources
 
 
-def timed_rounds(sources: dict, step, steps: int, rounds: int, device) -> dict[str, list]:
-    """(seconds per step, seconds waited for data) of every round of every mode, the modes
+def timed_rounds(sources: dict, step, clock: PhaseClock, steps: int, rounds: int) -> dict:
+    """Per mode, every round's (seconds per step, seconds per phase per step), the modes
     interleaved round by round."""
-    sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
-    timings: dict[str, list[tuple[float, float]]] = {m: [] for m in sources}
+    timings: dict[str, list[tuple[float, dict]]] = {m: [] for m in sources}
     for _ in range(rounds):
         for mode, source in sources.items():
-            sync()
-            waited = 0.0
-            t0 = time.perf_counter()
-            for _ in range(steps):
-                batch, wait = next(source)
-                waited += wait
-                step(batch)
-            sync()
-            timings[mode].append(((time.perf_counter() - t0) / steps, waited))
+            clock.take()
+            with clock.phase("step"):
+                for _ in range(steps):
+                    with clock.phase("data"):
+                        batch, _wait = next(source)
+                    step(batch)
+            phases = {k: v / steps for k, v in clock.take().items()}
+            timings[mode].append((phases.pop("step"), phases))
     return timings
 
 
-def mode_result(common: dict, mode: str, timings: list, b: int, steps: int, workers: int) -> dict:
-    """The median round of one mode, with its achieved FLOP rate on a GPU."""
-    dt, waited = sorted(timings)[len(timings) // 2]
+def split_phases(p: dict) -> dict[str, float]:
+    """The step's phases, the forward split into encoder and the rest."""
+    enc = p.get("encoder", 0.0)
+    return {
+        "data": p.get("data", 0.0),
+        "encoder": enc,
+        "planner_heads": p.get("forward", 0.0) - enc,
+        "losses": p.get("losses", 0.0),
+        "backward": p.get("backward", 0.0),
+        "optimizer": p.get("optimizer", 0.0),
+    }
+
+
+def mode_result(common: dict, mode: str, timings: list, b: int, workers: int) -> dict:
+    """The median round of one mode, with its FLOP rate against the peak."""
+    dt, phases = sorted(timings, key=lambda r: r[0])[len(timings) // 2]
     res = {
         **common,
         "mode": mode,
@@ -214,20 +335,20 @@ def mode_result(common: dict, mode: str, timings: list, b: int, steps: int, work
         "step_s": dt,
         "samples_per_s": b / dt,
         "rounds_samples_per_s": [round(b / t, 1) for t, _ in timings],
-        "data_wait_fraction": waited / (dt * steps),
+        "phases_s": split_phases(phases),
+        "data_wait_fraction": phases.get("data", 0.0) / dt,
     }
-    if "tflops_per_step" in common:
-        res["achieved_tflops"] = res["tflops_per_step"] / dt
-        name = torch.cuda.get_device_name(0)
-        peak = next((v for k, v in BF16_PEAK_TFLOPS.items() if k in name), None)
-        if peak:
-            res["fraction_of_bf16_peak"] = res["achieved_tflops"] / peak
+    if "flops_per_step" in common:
+        res["achieved_gflops"] = common["flops_per_step"] / dt / 1e9
+        if common.get("peak_gflops"):
+            res["mfu"] = res["achieved_gflops"] / common["peak_gflops"]
     return res
 
 
 def bench(
     config_id: str,
     preset: str,
+    variant: str,
     steps: int,
     device: torch.device,
     batch_size: int | None,
@@ -240,53 +361,74 @@ def bench(
     (A B A B ...), so slow drifts of a shared machine hit every mode alike; the median
     round is reported."""
     cfg, data = model_config(config_id, preset)
+    settings, _ = parse_variant(variant, preset)
+    if settings["backbone"]:
+        cfg = replace(cfg, encoder=replace(cfg.encoder, backbone=settings["backbone"]))
     if num_workers is not None:
         data = {**data, "num_workers": num_workers}
     b = batch_size or data["batch_size"]
+    torch.manual_seed(0)
     model = build_model(cfg).to(device).train()
-    opt = torch.optim.AdamW(model.parameters(), lr=2e-4, weight_decay=1e-4)
+    opt = adamw(model.parameters(), 2e-4, 1e-4, fused=settings["fused"])
     bf16 = device.type == "cuda" and torch.cuda.is_bf16_supported() and preset == "paper"
     autocast = (
         (lambda: torch.autocast("cuda", dtype=torch.bfloat16)) if bf16 else contextlib.nullcontext
     )
+    clock = PhaseClock(device, getattr(model, "encoder", None))
+    compiled = torch.compile(model) if settings["compile"] else model
 
-    def step(batch: dict) -> None:
-        step_fn(model, cfg, opt, batch, autocast)()
+    def forward(inputs, priv):
+        return compiled(**inputs, **priv) if settings["compile"] else model.predict(inputs, **priv)
 
+    step = make_step(model, forward, cfg, opt, clock, autocast)
+    t0 = time.perf_counter()
     sources = batch_sources(cfg, data, modes, bench_root, b, device, step)
+    warm_up_s = time.perf_counter() - t0
     if device.type == "cuda":
         torch.cuda.reset_peak_memory_stats()
-    timings = timed_rounds(sources, step, steps, rounds, device)
+    timings = timed_rounds(sources, step, clock, steps, rounds)
+    flops = step_flops(step, next(sources[modes[0]])[0])
     common = {
         "config": config_id,
         "preset": preset,
+        "variant": variant,
+        "backbone": cfg.encoder.backbone if cfg.capabilities.looks_at_cameras else "-",
+        "fused_adamw": settings["fused"],
+        "warm_up_s": warm_up_s,
         "batch": b,
         "threads": torch.get_num_threads(),
+        "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", ""),
         "precision": "bf16-mixed" if bf16 else "32-true",
         "params_m": sum(p.numel() for p in model.parameters()) / 1e6,
         "peak_rss_gib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
+        "flops_per_step": flops,
+        "gflops_per_sample": flops / b / 1e9,
     }
     if device.type == "cuda":
         common["peak_mem_gib"] = torch.cuda.max_memory_allocated() / 2**30
-        with FlopCounterMode(display=False) as counter:
-            step(next(sources[modes[-1]])[0])
-        common["tflops_per_step"] = counter.get_total_flops() / 1e12
-    return [
-        mode_result(common, mode, timings[mode], b, steps, data["num_workers"]) for mode in modes
-    ]
+        name = torch.cuda.get_device_name(0)
+        peak = next((v for k, v in BF16_PEAK_TFLOPS.items() if k in name), None)
+        common["peak_gflops"] = peak * 1e3 if peak and bf16 else None
+    else:
+        common["peak_gflops"] = matmul_peak_flops(device) / 1e9
+    clock.take()
+    return [mode_result(common, mode, timings[mode], b, data["num_workers"]) for mode in modes]
 
 
-def run_isolated(args, preset: str, cid: str, bench_root: dict | None) -> list[dict]:
-    """One config, all its modes, in a fresh interpreter: its own peak memory."""
-    cmd = [sys.executable, __file__, "--one", json.dumps([preset, cid, args.modes, bench_root])]
+def run_isolated(args, preset: str, cid: str, variant: str, bench_root: dict | None) -> list[dict]:
+    """One (config, variant), all its modes, in a fresh interpreter: its own peak memory."""
+    cmd = [sys.executable, __file__, "--one", json.dumps([preset, cid, variant, args.modes, bench_root])]  # fmt: skip
     cmd += ["--steps", str(args.steps), "--rounds", str(args.rounds)]
     if args.num_workers is not None:
         cmd += ["--num-workers", str(args.num_workers)]
     if args.batch_size:
         cmd += ["--batch-size", str(args.batch_size)]
-    out = subprocess.run(cmd, capture_output=True, text=True)
+    env = dict(os.environ)
+    if args.threads:
+        env["OMP_NUM_THREADS"] = str(args.threads)
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env)
     if out.returncode != 0:
-        raise SystemExit(f"{preset} {cid} failed:\n{out.stderr[-2000:]}")
+        raise SystemExit(f"{preset} {cid} {variant} failed:\n{out.stderr[-2000:]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -297,16 +439,35 @@ def line(r: dict) -> str:
         else f"peak RSS {r['peak_rss_gib']:.2f} GiB"
     )
     text = (
-        f"{r['preset']:>5} {r['config']:<14} {r['mode']:<9} workers {r['num_workers']} batch {r['batch']:>4} "
-        f"{r['precision']:<10} {r['params_m']:6.2f} M  {r['samples_per_s']:8.1f} samples/s  "
-        f"({r['step_s'] * 1000:.0f} ms/step, {100 * r['data_wait_fraction']:.1f} % waiting for data; "
-        f"rounds {r['rounds_samples_per_s']})  {mem}"
+        f"{r['preset']:>5} {r['config']:<12} {r['variant']:<32} {r['mode']:<9} "
+        f"{r['params_m']:5.2f} M {r['samples_per_s']:7.1f} samples/s "
+        f"({r['step_s'] * 1000:.0f} ms/step; rounds {r['rounds_samples_per_s']}) "
+        f"{r['gflops_per_sample']:.3f} GFLOP/sample {r['achieved_gflops']:.1f} GFLOP/s"
     )
-    if "achieved_tflops" in r:
-        text += f"  {r['achieved_tflops']:.1f} TFLOP/s"
-        if "fraction_of_bf16_peak" in r:
-            text += f" = {100 * r['fraction_of_bf16_peak']:.1f} % of bf16 peak"
-    return text
+    if r.get("mfu") is not None:
+        text += f" = {100 * r['mfu']:.1f} % of {r['peak_gflops']:.0f}"
+    return f"{text}  {mem}"
+
+
+def phase_table(rows: list[dict]) -> str:
+    head = (
+        "| config | variant | samples/s | ratio | "
+        + " | ".join(PHASES)
+        + " | GFLOP/sample | GFLOP/s | MFU |"
+    )
+    out = [head, "|" + "---|" * (head.count("|") - 1)]
+    base = {}
+    for r in rows:
+        base.setdefault((r["config"], r["mode"]), r["samples_per_s"])
+        ph = r["phases_s"]
+        share = " | ".join(f"{100 * ph[p] / r['step_s']:.0f} %" for p in PHASES)
+        mfu = f"{100 * r['mfu']:.1f} %" if r.get("mfu") is not None else "–"
+        out.append(
+            f"| {r['config']} | {r['variant']} | {r['samples_per_s']:.1f} | "
+            f"{r['samples_per_s'] / base[(r['config'], r['mode'])]:.2f} | {share} | "
+            f"{r['gflops_per_sample']:.3f} | {r['achieved_gflops']:.1f} | {mfu} |"
+        )
+    return "\n".join(out)
 
 
 def main() -> None:
@@ -314,22 +475,26 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     p.add_argument("--preset", default="cpu", choices=["cpu", "paper", "both"])
-    p.add_argument("--configs", nargs="+", default=["ru_sidecar", "plain_wp"])
-    p.add_argument("--modes", nargs="+", default=["synthetic", "cache"], choices=MODES)
+    p.add_argument("--configs", nargs="+", default=["plain_wp", "wp_student", "ru_sidecar"])
+    p.add_argument("--variants", nargs="+", default=["today", "preset"])
+    p.add_argument("--modes", nargs="+", default=["synthetic"], choices=MODES)
+    p.add_argument("--threads", type=int, help="OMP_NUM_THREADS of every run (default: inherited)")
     p.add_argument("--steps", type=int, default=20, help="steps per timed round")
     p.add_argument("--rounds", type=int, default=3, help="interleaved rounds per mode")
     p.add_argument("--batch-size", type=int)
     p.add_argument("--data", type=Path, help="an existing dataset root (read only)")
     p.add_argument("--routes", type=int, default=6, help="routes for the loader modes")
     p.add_argument("--num-workers", type=int, help="loader workers (default: the preset's)")
+    p.add_argument("--json", type=Path, help="also write every result here")
     p.add_argument("--one", help=argparse.SUPPRESS)
     args = p.parse_args()
     device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
     if args.one:
-        preset, cid, modes, bench_root = json.loads(args.one)
+        preset, cid, variant, modes, bench_root = json.loads(args.one)
         r = bench(
             cid,
             preset,
+            variant,
             args.steps,
             device,
             args.batch_size,
@@ -340,14 +505,12 @@ def main() -> None:
         )
         print(json.dumps(r))
         return
-    dev = (
-        torch.cuda.get_device_name(0)
-        if device.type == "cuda"
-        else f"cpu, {torch.get_num_threads()} threads"
-    )
-    print(f"device: {dev}")
+    threads = args.threads or int(os.environ.get("OMP_NUM_THREADS", 0)) or os.cpu_count()
+    dev = torch.cuda.get_device_name(0) if device.type == "cuda" else f"cpu, {threads} threads"
+    print(f"device: {dev}", flush=True)
     presets = list(PRESETS) if args.preset == "both" else [args.preset]
     real = [m for m in args.modes if m != "synthetic"]
+    rows: list[dict] = []
     for preset in presets:
         with contextlib.ExitStack() as stack:
             bench_root = None
@@ -364,14 +527,17 @@ def main() -> None:
                     "labels_dir": str(bd.labels_dir),
                     "cache_dir": str(bd.cache_dir),
                 }
+            # Variants interleaved per config, so drifts hit the baseline and the rest alike.
             for cid in args.configs:
-                results = {r["mode"]: r for r in run_isolated(args, preset, cid, bench_root)}
-                for r in results.values():
-                    print(line(r), flush=True)
-                if "synthetic" in results:
-                    for m in real:
-                        ratio = results[m]["samples_per_s"] / results["synthetic"]["samples_per_s"]
-                        print(f"      {cid}: {m} loader / synthetic = {ratio:.2f}", flush=True)
+                for variant in args.variants:
+                    results = run_isolated(args, preset, cid, variant, bench_root)
+                    for r in results:
+                        print(line(r), flush=True)
+                    rows.extend(results)
+    for mode in args.modes:
+        print(f"\n{mode} batches, {dev}:\n" + phase_table([r for r in rows if r["mode"] == mode]))
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=1))
 
 
 if __name__ == "__main__":

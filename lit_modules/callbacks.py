@@ -1,7 +1,9 @@
 """Training-protocol callbacks: subset validation every M steps; the periodic checkpoint
-that a resumed run continues from."""
+that a resumed run continues from; the training clock."""
 
 from __future__ import annotations
+
+import time
 
 import lightning as L
 import torch
@@ -75,3 +77,38 @@ def _validates_now(trainer) -> bool:
     return bool(trainer.enable_validation) and loop.epoch_loop._should_check_val_fx(
         loop._data_fetcher
     )
+
+
+class TrainClock(L.Callback):
+    """Seconds spent training, full validations excluded (the small subset validations are
+    counted), logged as ``time/train_s`` at every
+    validation (beside ``val/fde`` at the same step) and kept across a resume: the
+    wall-clock a recipe takes to reach a validation FDE (time-to-accuracy)."""
+
+    KEY = "time/train_s"
+
+    def __init__(self):
+        self.train_s = 0.0
+        self._since: float | None = None
+
+    def on_train_batch_start(self, trainer, pl_module, batch, batch_idx) -> None:
+        if self._since is None:
+            self._since = time.perf_counter()
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        now = time.perf_counter()
+        self.train_s += now - (self._since or now)
+        self._since = now
+
+    def on_validation_start(self, trainer, pl_module) -> None:
+        self._since = None
+
+    def on_validation_epoch_end(self, trainer, pl_module) -> None:
+        if not trainer.sanity_checking:
+            pl_module.log(self.KEY, self.train_s)
+
+    def state_dict(self) -> dict:
+        return {"train_s": self.train_s}
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        self.train_s = float(state_dict.get("train_s", 0.0))

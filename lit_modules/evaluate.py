@@ -27,6 +27,7 @@ from datamodules.errors import command
 from datamodules.files import atomic_write, atomic_write_text
 from lit_modules.checkpoint import load_module, run_datamodule
 from lit_modules.config import ConfigError, ModelConfig, run_model_section
+from lit_modules.convergence import run_convergence
 from lit_modules.diagnostics import ActorInterfaceHealth, slot_report
 from lit_modules.module import OPTIMISATION_KEYS, LadderModule
 from lit_modules.provenance import provenance
@@ -213,6 +214,9 @@ def _write(target: Path, table: pa.Table, cfg, entry: dict, run_cfg: dict, ckpt,
         "checkpoint": str(ckpt) if ckpt else "",
         "split": split,
     }
+    convergence = run_convergence(ckpt) if ckpt else None
+    if convergence is not None:
+        meta["convergence"] = json.dumps(convergence.to_dict())
     table = table.replace_schema_metadata({k: str(v) for k, v in meta.items()})
     atomic_write(target, lambda tmp: pq.write_table(table, tmp))
 

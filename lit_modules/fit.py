@@ -24,7 +24,7 @@ from lightning.pytorch.utilities import rank_zero_only
 
 from datamodules.datamodule import LMDriveDataModule
 from datamodules.errors import command
-from lit_modules.callbacks import StepCheckpoint, SubsetValidation
+from lit_modules.callbacks import StepCheckpoint, SubsetValidation, TrainClock
 from lit_modules.config import ConfigError
 from lit_modules.models import looks_at_cameras
 from lit_modules.module import LadderModule
@@ -106,6 +106,7 @@ class LadderCLI(LightningCLI):
             EarlyStopping(
                 monitor=MONITOR, mode="min", patience=run.early_stop_patience, check_finite=False
             ),
+            TrainClock(),
         ]
         if run.subset_val_every_n_steps > 0:
             callbacks.append(SubsetValidation(run.subset_val_every_n_steps))

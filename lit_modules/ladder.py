@@ -35,6 +35,7 @@ from pathlib import Path
 
 from datamodules.errors import command
 from datamodules.files import atomic_write_text
+from lit_modules.convergence import run_convergence
 from lit_modules.interfaces import get_interface
 from lit_modules.presets import (
     ALL,
@@ -151,6 +152,9 @@ class Ladder:
             self.status[(cid, seed)] = f"failed (see {run / 'fit.log'})"
             return None
         info = {"best": str(best), "val_fde": _best_val_fde(run)}
+        convergence = run_convergence(best)
+        if convergence is not None:
+            info["convergence"] = convergence.to_dict()
         atomic_write_text(done, json.dumps(info))  # its existence marks the run done
         return info
 

@@ -133,7 +133,9 @@ class LadderModule(L.LightningModule):
             self.val_health.reset()
 
     def configure_optimizers(self):
-        opt = torch.optim.AdamW(self.parameters(), lr=self.lr, weight_decay=self.weight_decay)
+        # fp16 AMP unscales gradients before clipping, which a fused step cannot take.
+        fp16 = self._trainer is not None and str(self.trainer.precision).startswith("16")
+        opt = adamw(self.parameters(), self.lr, self.weight_decay, fused=not fp16)
         if self.lr_schedule == "constant":
             return opt
         total = max(1, int(self.trainer.estimated_stepping_batches))
@@ -174,6 +176,12 @@ class LadderModule(L.LightningModule):
                 f"from this run's {self.cfg.config_id!r} in {', '.join(diff)}; resume with the same --config or "
                 "start a new run directory"
             )
+
+
+def adamw(params, lr: float, weight_decay: float, fused: bool = True) -> torch.optim.AdamW:
+    """AdamW with one fused kernel over all parameters (CPU and CUDA): the same update as
+    the per-parameter loop, without its ~10 small tensor ops per parameter per step."""
+    return torch.optim.AdamW(params, lr=lr, weight_decay=weight_decay, fused=fused)
 
 
 def rng_states() -> dict:

@@ -365,9 +365,24 @@ def main_table(a: Aligned) -> list[dict]:
                 "fde_route_weighted_mean": float(
                     np.mean([per_seed[(c, s)]["fde_route"] for s in ss])
                 ),
+                "convergence": {str(s): convergence(a.sets[(c, s)]) for s in ss},
             }
         )
     return rows
+
+
+def convergence(rs: RecordSet) -> dict | None:
+    """The run's best and last step and whether it converged (records of trained
+    checkpoints; ``None`` for parameter-free references and older records)."""
+    raw = rs.metadata.get("convergence")
+    return json.loads(raw) if raw else None
+
+
+def converged_label(row: dict) -> str:
+    """How many ("k/n") of a main-table row's seeds converged (of those whose records say),
+    or "–" when none say (parameter-free references, records before the rule)."""
+    known = [c["converged"] for c in (row.get("convergence") or {}).values() if c]
+    return f"{sum(known)}/{len(known)}" if known else "–"
 
 
 def controls_of(a: Aligned) -> list[tuple[str, str]]:

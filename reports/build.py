@@ -20,7 +20,14 @@ from datamodules.files import atomic_directory, atomic_write_text
 from lit_modules.drive import RESULTS as DRIVES
 from lit_modules.interfaces import get_interface
 from lit_modules.presets import ALL
-from reports.analysis import BASELINE, CONTROL, PRIMARY, load_records, route_means
+from reports.analysis import (
+    BASELINE,
+    CONTROL,
+    PRIMARY,
+    converged_label,
+    load_records,
+    route_means,
+)
 from reports.closed_loop import INFRACTION_KINDS, load_drives
 from reports.figures import (
     horizon_figure,
@@ -278,6 +285,7 @@ def _tables(results: dict, names: dict, configs: list[str]) -> dict:
     return {
         "meta": results["meta"],
         "main": results["main"],
+        "converged": converged_label,
         "paper": PAPER_MAIN,
         "paper_routes": PAPER_TEST_ROUTES,
         "paired": paired,

@@ -11,6 +11,7 @@ import numpy as np
 
 from lit_modules.ladder import DONE
 from lit_modules.presets import ALL, BASELINE
+from reports.analysis import converged_label
 from reports.paper import PAPER_MAIN, PAPER_PAIRED, PAPER_TEST_ROUTES, PAPER_VS_CONTROL
 
 DASH = "–"
@@ -50,15 +51,16 @@ def best_val_fde(folder: Path | None, config: str, seeds: list[int]) -> float | 
 
 def main_table(results: dict, folder: Path | None = None) -> str:
     lines = [
-        "| configuration | val FDE (m) | ADE (m) | FDE (m) | rel. FDE red. | paper FDE (m) "
-        "| paper rel. red. |",
-        "|---|---|---|---|---|---|---|",
+        "| configuration | val FDE (m) | converged | ADE (m) | FDE (m) | rel. FDE red. "
+        "| paper FDE (m) | paper rel. red. |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in results["main"]:
         p = PAPER_MAIN.get(r["config"])
         val = best_val_fde(folder, r["config"], r["seeds"])
         lines.append(
-            f"| {r['name']} (`{r['config']}`) | {_num(val)} | {_pm(r['ade_mean'], r['ade_std'])} "
+            f"| {r['name']} (`{r['config']}`) | {_num(val)} | {converged_label(r)} "
+            f"| {_pm(r['ade_mean'], r['ade_std'])} "
             f"| {_pm(r['fde_mean'], r['fde_std'])} | {_pct(r['rel_fde_reduction'])} "
             f"| {_num(p.fde if p else None)} | {_pct(p.rel_fde_reduction if p else None)} |"
         )

@@ -13,8 +13,10 @@ import yaml
 
 from datamodules.datamodule import LMDriveDataModule
 from lit_modules import export_teacher, fit
+from lit_modules.callbacks import TrainClock
 from lit_modules.checkpoint import load_module, read_checkpoint
 from lit_modules.config import EncoderConfig, LossWeights, ModelConfig, PlannerConfig
+from lit_modules.convergence import Convergence, run_convergence
 from lit_modules.module import LadderModule
 from lit_modules.presets import config_path
 from tests.conftest import FIT_SMALL as SMALL
@@ -77,10 +79,29 @@ def test_fit_checkpoints_provenance_and_resume(dataset, tmp_path, capsys):
     for name in ("recall@5_own", "slot_diversity", "objectness_auroc", "dyn_cv_fde"):
         assert f"val_actor/{name}" in metrics
     assert prov["data"]["frame_cache"]["key"] == "64x48_v0123"
+    clock = _train_seconds(run)
+    assert [s for s, _ in clock] == [2, 5] and 0 < clock[0][1] < clock[1][1]
     # Resume from last.ckpt and carry on to step 9.
     assert _fit("ru_sidecar", dataset, run, 9) == 0
     assert "resuming from" in capsys.readouterr().out
     assert read_checkpoint(ck / "last.ckpt")["global_step"] == 9
+    # The training clock goes on from where the resumed run left it.
+    resumed = _train_seconds(run)
+    assert [s for s, _ in resumed] == [2, 5, 8] and resumed[1][1] < resumed[2][1]
+    conv = run_convergence(ck / "best.ckpt")
+    best_step = read_checkpoint(ck / "best.ckpt")["global_step"]
+    assert conv.last_step == 9 and conv.best_step == best_step
+    assert conv.converged == (best_step <= 0.8 * 9)
+
+
+def _train_seconds(run) -> list[tuple[int, float]]:
+    """(step, time/train_s) of every row of metrics.csv that has it (validations log at
+    the step before the optimizer step that triggered them, as ``val/fde`` does)."""
+    import csv
+
+    with (run / "metrics.csv").open() as f:
+        rows = [r for r in csv.DictReader(f) if r.get(TrainClock.KEY)]
+    return [(int(r["step"]), float(r[TrainClock.KEY])) for r in rows]
 
 
 def test_checkpoint_round_trip_reproduces_predictions(dataset, tmp_path):
@@ -288,3 +309,14 @@ def test_a_fit_killed_after_a_validation_keeps_its_best_checkpoint(dataset, tmp_
         whole.stdout.splitlines()[-1].split(": ")[0]
         == (resumed.stdout.splitlines()[-1].split(": ")[0])
     )
+
+
+def test_convergence_rule():
+    # Best in the last 20 % of the steps: still improving when the budget stopped it.
+    assert not Convergence(best_step=9000, last_step=10000).converged
+    assert Convergence(best_step=8000, last_step=10000).converged
+    assert Convergence(best_step=6000, last_step=11000).to_dict() == {
+        "best_step": 6000,
+        "last_step": 11000,
+        "converged": True,
+    }
