@@ -15,7 +15,8 @@ Times full optimizer steps (forward, every active loss, backward, clipping, Adam
 A *variant* is a step recipe: ``today`` (the step as the published ladder ran it: the
 preset's encoder, AdamW's per-parameter loop), ``preset`` (the preset as it stands: fused
 AdamW and its encoder), and either with ``+`` modifiers: ``+backbone=<timm name>``,
-``+loop`` (per-parameter AdamW), ``+compile`` (``torch.compile``, inductor; its compile
+``+newest-grad`` / ``+history-grad`` (the gradient through the newest history frame only,
+or through all), ``+loop`` (per-parameter AdamW), ``+compile`` (``torch.compile``, inductor; its compile
 time is reported apart). Every (config, variant) runs in its own subprocess with the same
 thread count, so peak memory is per run; inside it the modes train the same model in
 interleaved rounds and the median round is reported. The first variant is the baseline of
@@ -77,7 +78,7 @@ def model_config(config_id: str, preset: str) -> tuple[ModelConfig, dict]:
     r = render(config_id, preset)
     m, d = r["model"]["config"], r["data"]
     enc = EncoderConfig(
-        backbone=m["encoder"]["backbone"],
+        **m["encoder"],
         image_size=tuple(d["image_size"]),
         views=len(d["views"]),
         history=d["history"],
@@ -93,17 +94,22 @@ def model_config(config_id: str, preset: str) -> tuple[ModelConfig, dict]:
 
 
 def parse_variant(variant: str, preset: str) -> tuple[dict, list[str]]:
-    """A variant's settings: ``backbone``, ``fused`` (AdamW) and ``compile``."""
+    """A variant's settings: ``backbone``, ``history_grad``, ``fused`` (AdamW) and
+    ``compile``; ``None`` keeps the preset's."""
     base, *mods = variant.split("+")
     if base not in ("today", "preset"):
         raise SystemExit(f"unknown variant {variant!r}: start with today or preset")
-    settings = {"backbone": None, "fused": base == "preset", "compile": False}
+    settings = {"backbone": None, "history_grad": None, "fused": base == "preset", "compile": False}
     if base == "today":
-        settings["backbone"] = TODAY_BACKBONE[preset]
+        settings["backbone"], settings["history_grad"] = TODAY_BACKBONE[preset], True
     for mod in mods:
         key, _, value = mod.partition("=")
         if key == "backbone" and value:
             settings["backbone"] = value
+        elif key == "newest-grad":
+            settings["history_grad"] = False
+        elif key == "history-grad":
+            settings["history_grad"] = True
         elif key == "loop":
             settings["fused"] = False
         elif key == "fused":
@@ -362,8 +368,8 @@ def bench(
     round is reported."""
     cfg, data = model_config(config_id, preset)
     settings, _ = parse_variant(variant, preset)
-    if settings["backbone"]:
-        cfg = replace(cfg, encoder=replace(cfg.encoder, backbone=settings["backbone"]))
+    encoder = {k: settings[k] for k in ("backbone", "history_grad") if settings[k] is not None}
+    cfg = replace(cfg, encoder=replace(cfg.encoder, **encoder))
     if num_workers is not None:
         data = {**data, "num_workers": num_workers}
     b = batch_size or data["batch_size"]

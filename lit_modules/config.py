@@ -23,13 +23,19 @@ class ConfigError(UserError, ValueError):
 
 @dataclass(frozen=True)
 class EncoderConfig:
-    """The shared image encoder: any timm backbone, weights only from a local file."""
+    """The shared image encoder: any timm backbone, weights only from a local file.
+
+    ``history_grad``: whether the gradient flows through the older history frames too.
+    With ``False`` they are encoded without it (as BEVFormer encodes its history), so the
+    backward pass covers the newest frame only; every frame of a route is the newest
+    frame of some training sample, so the encoder still learns from all of them."""
 
     backbone: str = "mobilenetv3_small_050"
     pretrained_path: str | None = None
     image_size: tuple[int, int] = (128, 96)
     views: int = 4
     history: int = H
+    history_grad: bool = True
 
 
 @dataclass(frozen=True)

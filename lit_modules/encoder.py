@@ -70,12 +70,29 @@ class ImageEncoder(nn.Module):
         self.row_emb = nn.Parameter(torch.randn(fh, dim) * 0.02)
         self.col_emb = nn.Parameter(torch.randn(fw, dim) * 0.02)
         self.views, self.history = cfg.views, cfg.history
+        self.history_grad = cfg.history_grad
+
+    def features(self, images: torch.Tensor) -> torch.Tensor:
+        """Projected feature maps ``[B*H*V, d, h', w']`` of images ``[B, H, V, 3, h, w]``."""
+        x = images.reshape(-1, *images.shape[3:])
+        x = (x.float() - self.mean) / self.std
+        return self.proj(self.backbone(x.contiguous(memory_format=torch.channels_last))[-1])
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         b, hist, v = images.shape[:3]
-        x = images.reshape(b * hist * v, *images.shape[3:])
-        x = (x.float() - self.mean) / self.std
-        f = self.proj(self.backbone(x.contiguous(memory_format=torch.channels_last))[-1])
+        if self.history_grad or hist == 1 or not torch.is_grad_enabled():
+            f = self.features(images)
+        else:
+            with torch.no_grad():
+                older = self.features(images[:, :-1])
+            newest = self.features(images[:, -1:])
+            f = torch.cat(
+                [
+                    older.view(b, hist - 1, v, *older.shape[1:]),
+                    newest.view(b, 1, v, *newest.shape[1:]),
+                ],
+                dim=1,
+            ).flatten(0, 2)
         fh, fw = f.shape[-2:]
         f = f.flatten(2).transpose(1, 2)  # [BHV, fh*fw, d]
         pos = (self.row_emb[:fh, None] + self.col_emb[None, :fw]).reshape(fh * fw, -1)

@@ -19,7 +19,7 @@ from lit_modules.provenance import provenance
 CHECKPOINT_KEY = "ru_sidecar"
 RNG_KEY = "ru_sidecar_rng"
 LR_SCHEDULES = ("constant", "cosine")
-OPTIMISATION_KEYS = ("lr", "weight_decay", "lr_schedule", "warmup_steps")
+OPTIMISATION_KEYS = ("lr", "weight_decay", "lr_schedule", "warmup_steps", "fused_adamw")
 
 
 class LadderModule(L.LightningModule):
@@ -32,6 +32,8 @@ class LadderModule(L.LightningModule):
         lr_schedule: ``constant`` (the paper) or ``cosine``: linear warm-up over
             ``warmup_steps``, then cosine decay to 0 at ``trainer.max_steps``.
         warmup_steps: warm-up steps of the cosine schedule.
+        fused_adamw: one fused AdamW kernel over all parameters (the default), or the
+            per-parameter loop (the same update, slower; fp16 AMP always takes the loop).
     """
 
     def __init__(
@@ -41,6 +43,7 @@ class LadderModule(L.LightningModule):
         weight_decay: float = 1e-4,
         lr_schedule: str = "constant",
         warmup_steps: int = 0,
+        fused_adamw: bool = True,
     ):
         super().__init__()
         self.cfg = config if isinstance(config, ModelConfig) else ModelConfig.from_dict(config)
@@ -50,6 +53,7 @@ class LadderModule(L.LightningModule):
             )
         self.lr, self.weight_decay = lr, weight_decay
         self.lr_schedule, self.warmup_steps = lr_schedule, warmup_steps
+        self.fused_adamw = fused_adamw
         self.model = build_model(self.cfg)
         self.save_hyperparameters(
             {
@@ -58,6 +62,7 @@ class LadderModule(L.LightningModule):
                 "weight_decay": weight_decay,
                 "lr_schedule": lr_schedule,
                 "warmup_steps": warmup_steps,
+                "fused_adamw": fused_adamw,
             }
         )
         self.val_metrics = self._metrics("val/")
@@ -135,7 +140,7 @@ class LadderModule(L.LightningModule):
     def configure_optimizers(self):
         # fp16 AMP unscales gradients before clipping, which a fused step cannot take.
         fp16 = self._trainer is not None and str(self.trainer.precision).startswith("16")
-        opt = adamw(self.parameters(), self.lr, self.weight_decay, fused=not fp16)
+        opt = adamw(self.parameters(), self.lr, self.weight_decay, self.fused_adamw and not fp16)
         if self.lr_schedule == "constant":
             return opt
         total = max(1, int(self.trainer.estimated_stepping_batches))

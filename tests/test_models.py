@@ -396,3 +396,25 @@ def test_scaled_sidecar_terms_are_in_head_units():
     assert float(dynamics_loss(futures, torch.tensor([[0]]), truth, matched)) == pytest.approx(2.0)
     scaled_dyn = dynamics_loss(futures, torch.tensor([[0]]), truth, matched, scaled=True)
     assert float(scaled_dyn) == pytest.approx((0.1 * 2 + 2.0 * 2 + 0.4 * 2) / 6)
+
+
+def test_history_without_gradient_encodes_the_same_tokens_and_trains_on_the_newest_frame():
+    from lit_modules.encoder import ImageEncoder
+
+    torch.manual_seed(0)
+    full = ImageEncoder(EncoderConfig(image_size=(64, 48), history=3), 16)
+    newest_only = ImageEncoder(
+        EncoderConfig(image_size=(64, 48), history=3, history_grad=False), 16
+    )
+    newest_only.load_state_dict(full.state_dict())
+    images = torch.randint(0, 255, (2, 3, 4, 3, 48, 64), dtype=torch.uint8)
+    full.eval(), newest_only.eval()  # same BatchNorm statistics for both passes
+    assert torch.equal(full(images), newest_only(images))
+    # The older frames' tokens carry no gradient to the backbone; the newest frame's do.
+    newest_only.train()
+    tokens = newest_only(images).view(2, 3, -1, 16)
+    tokens[:, :2].sum().backward(retain_graph=True)
+    stem = newest_only.backbone.conv_stem.weight
+    assert stem.grad is None or not stem.grad.any()
+    tokens[:, 2].sum().backward()
+    assert stem.grad.abs().sum() > 0
