@@ -193,3 +193,31 @@ def test_rerun_skips_finished_routes(tiny_dataset):
     summary = generate(root, get_preset("tiny"), seed=0, workers=1, progress=False)
     assert summary["routes_skipped_existing"] == len(before)
     assert {p: p.stat().st_mtime_ns for p in root.glob("*/meta.json")} == before
+
+
+def test_a_second_generation_in_one_process_is_the_same(tiny_dataset, tmp_path):
+    """The in-process renderer stays usable across generate() calls (the EGL probe must not
+    leave its context no longer current)."""
+    root, _ = tiny_dataset
+    again = tmp_path / "again"
+    generate(again, get_preset("tiny"), seed=0, workers=1, progress=False)
+    for a, b in zip(_routes(root), _routes(again), strict=True):
+        for rel in sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file()):
+            assert (a / rel).read_bytes() == (b / rel).read_bytes(), f"{a.name}/{rel} differs"
+
+
+def test_excluded_routes_are_drawn_again(tiny_dataset, tmp_path):
+    """Seed 0 again, excluding the seed-0 dataset: every first attempt is refused, and the
+    dataset written shares no route with it; rerunning keeps it."""
+    from datamodules.sim.generate import EXCLUDED_REASON
+    from datamodules.sim.overlap import dataset_fingerprints
+
+    root, _ = tiny_dataset
+    out = tmp_path / "disjoint"
+    preset = get_preset("tiny").with_overrides(routes=1)
+    summary = generate(out, preset, seed=0, workers=1, progress=False, exclude=(root,))
+    assert summary["discarded_attempts"][EXCLUDED_REASON] >= 1
+    assert summary["excluded"] == {"roots": [str(root)], "routes": 2}
+    assert not set(dataset_fingerprints(out)) & set(dataset_fingerprints(root))
+    again = generate(out, preset, seed=0, workers=1, progress=False, exclude=(root,))
+    assert again["routes_skipped_existing"] == 1

@@ -22,7 +22,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--preset", default="quick", help=f"one of {', '.join(PRESETS)} (default quick)"
     )
     gen.add_argument("--routes", type=int, help="number of routes (default: the preset's)")
-    gen.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
+    gen.add_argument(
+        "--seed", type=int, help="dataset seed (default: the preset's, 0 but for pretrain's 1000)"
+    )
     add_engine_arguments(gen)
     gen.add_argument(
         "--towns",
@@ -32,6 +34,19 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--weathers", nargs="+", type=int, help="weather ids (default: the preset's)")
     gen.add_argument("--resolution", type=image_size, help="per-view WxH (default: the preset's)")
     gen.add_argument("--no-masks", action="store_true", help="skip the per-view instance-id masks")
+    gen.add_argument(
+        "--dense-targets",
+        action="store_true",
+        help="also write depth_full/ and layout_full/ (static-scene depth and road layout)",
+    )
+    gen.add_argument(
+        "--exclude",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="DATA_ROOT",
+        help="re-draw any route that this dataset also holds (repeatable; e.g. data/mini)",
+    )
     gen.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
 
@@ -48,9 +63,17 @@ def main(argv: list[str] | None = None) -> int:
             weathers=tuple(args.weathers) if args.weathers else None,
             resolution=args.resolution,
             masks=False if args.no_masks else None,
+            dense_targets=True if args.dense_targets else None,
         )
+        seed = preset.default_seed if args.seed is None else args.seed
         summary = generate(
-            args.out, preset, args.seed, args.workers, progress=not args.quiet, ray=args.ray
+            args.out,
+            preset,
+            seed,
+            args.workers,
+            progress=not args.quiet,
+            ray=args.ray,
+            exclude=tuple(args.exclude),
         )
     except KeyboardInterrupt:
         print("interrupted: complete routes were kept, partial ones removed", file=sys.stderr)

@@ -1,9 +1,10 @@
 """Generate a dataset of LMDrive-layout routes with the embedded simulator.
 
-Each route is a pure function of (dataset seed, route index, preset): its town, weather,
-traffic, ego route and images do not depend on the number of workers or on which worker
-ran it. Workers are separate processes (spawned: one libsumo and one EGL context each).
-Finished routes are skipped when the same command runs again.
+Each route is a pure function of (dataset seed, route index, preset) and the excluded
+datasets' routes, if any: its town, weather, traffic, ego route and images do not depend
+on the number of workers or on which worker ran it. Workers are separate processes
+(spawned: one libsumo and one EGL context each). Finished routes are skipped when the same
+command runs again.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import tempfile
 import time
 import zlib
 from collections import Counter
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from datamodules.constants import CLASSES
@@ -31,8 +32,10 @@ from datamodules.lmdrive.conventions import (
 from datamodules.parallel import Engine, map_jobs
 from datamodules.provenance import git_revision
 from datamodules.sim.demand import Densities
+from datamodules.sim.dense import has_dense_targets
 from datamodules.sim.episode import EpisodeRunner, EpisodeSpec, TownNetwork
 from datamodules.sim.errors import RouteDiscarded, SimError
+from datamodules.sim.overlap import excluded_fingerprints, read_fingerprint, route_fingerprint
 from datamodules.sim.presets import DatasetPreset
 from datamodules.sim.towns import build_town, get_town, sumo_version
 from datamodules.sim.weather import get_weather
@@ -41,6 +44,7 @@ from datamodules.sim.writer import RouteWriter, ahead_points, frame_flags, plan_
 SIM_VERSION = "1.1"  # 1.1: actors_far/
 SUMMARY_FILE = "generation_summary.json"
 INDEX_FILE = "dataset_index.txt"
+EXCLUDED_REASON = "route in an excluded dataset"
 
 
 @dataclass(frozen=True)
@@ -49,6 +53,8 @@ class RouteJob:
     seed: int
     preset: DatasetPreset
     out: Path
+    # Fingerprints (datamodules/sim/overlap.py) of routes this dataset must not contain.
+    exclude: frozenset[str] = field(default_factory=frozenset)
 
 
 def route_seed(seed: int, index: int, attempt: int) -> int:
@@ -103,12 +109,20 @@ def town_assets(name: str, resolution: tuple[int, int]):
     return _WORKER[key]
 
 
-def _existing(job: RouteJob, town_id: str, weather_id: int) -> Path | None:
+def _existing(job: RouteJob, town_id: str, weather_id: int) -> tuple[Path | None, list[Path]]:
+    """The finished route of this job, and finished ones to make again: without the dense
+    targets the preset asks for, or holding an excluded route."""
     pattern = f"routes_{town_id}_*_w{weather_id}_{stamp(job.seed, job.index)}"
+    done, stale = None, []
     for path in sorted(job.out.glob(pattern)):
         if (path / "meta.json").exists():
-            return path
-    return None
+            if (job.preset.dense_targets and not has_dense_targets(path)) or (
+                job.exclude and read_fingerprint(path) in job.exclude
+            ):
+                stale.append(path)
+            elif done is None:
+                done = path
+    return done, stale
 
 
 @dataclass(frozen=True)
@@ -126,10 +140,14 @@ def run_route(job: RouteJob) -> dict:
     preset = job.preset
     town_name, weather_id = route_setting(preset, job.index)
     town = get_town(town_name)
-    done = _existing(job, town.town_id, weather_id)
+    done, stale = _existing(job, town.town_id, weather_id)
     if done is not None:
         meta = json.loads((done / "meta.json").read_text())
         return {**meta["stats"], "skipped": True, "discarded": {}, "timing": {}}
+    # Removed first: the new route may take another name (its length class), and a route
+    # that breaks the preset's promise must not stay beside it.
+    for path in stale:
+        shutil.rmtree(path)
     weather = get_weather(weather_id)
     town, net_file, network, renderer = town_assets(town_name, preset.resolution)
     discarded: Counter = Counter()
@@ -161,6 +179,12 @@ def run_route(job: RouteJob) -> dict:
         finally:
             shutil.rmtree(scratch, ignore_errors=True)
             timing["sumo_s"] += time.perf_counter() - t0
+        if job.exclude and (
+            route_fingerprint({"town": town.town_id, "ego_route_edges": episode.route_edges})
+            in job.exclude
+        ):
+            discarded[EXCLUDED_REASON] += 1
+            continue
         return _write_route(
             job, town, weather, renderer, episode, Attempt(rseed, attempt, discarded, timing)
         )
@@ -201,7 +225,7 @@ def _write_route(job: RouteJob, town, weather, renderer, episode, attempt: Attem
         f"routes_{town.town_id}_{length_class(episode.plan.length)}_w{weather.weather_id}_"
         f"{stamp(job.seed, job.index)}"
     )
-    writer = RouteWriter(job.out, name, preset.masks)
+    writer = RouteWriter(job.out, name, preset.masks, preset.dense_targets)
     lights = {h.uid: h for h in episode.lights}
     tally = RouteTally()
     timing = attempt.timing
@@ -211,9 +235,18 @@ def _write_route(job: RouteJob, town, weather, renderer, episode, attempt: Attem
             tally.add(frame, flags)
             t0 = time.perf_counter()
             heads = [(lights[u], s) for u, s in sorted(frame.light_states.items())]
-            out = renderer.render(frame.ego, frame.actors, heads, weather, masks=preset.masks)
+            out = renderer.render(
+                frame.ego,
+                frame.actors,
+                heads,
+                weather,
+                masks=preset.masks,
+                dense=preset.dense_targets,
+            )
             t1 = time.perf_counter()
-            writer.write_frame(i, frame, step, flags, weather, lights, out.rgb, out.ids)
+            writer.write_frame(
+                i, frame, step, flags, weather, lights, out.rgb, out.ids, out.depth, out.layout
+            )
             timing["render_s"] += t1 - t0
             timing["write_s"] += time.perf_counter() - t1
         stats = {
@@ -309,7 +342,12 @@ def write_index(out: Path) -> int:
 
 
 def summarize(
-    results: list[dict], preset: DatasetPreset, seed: int, seconds: float, engine: str
+    results: list[dict],
+    preset: DatasetPreset,
+    seed: int,
+    seconds: float,
+    engine: str,
+    excluded: dict | None = None,
 ) -> dict:
     kept = [r for r in results if r.get("kept")]
     frames = sum(r["frames"] for r in kept)
@@ -329,6 +367,9 @@ def summarize(
         for k in ("lead_vehicle", "red_light_wait", "vru_yield")
     }
     generated = sum(r["frames"] for r in kept if not r.get("skipped"))
+    extra = {"dense_targets": True} if preset.dense_targets else {}
+    if excluded:
+        extra["excluded"] = excluded
     return {
         "preset": preset.name,
         "seed": seed,
@@ -362,6 +403,7 @@ def summarize(
             "sumo": sumo_version(),
             "git_revision": git_revision(),
         },
+        **extra,
     }
 
 
@@ -372,11 +414,13 @@ def generate(
     workers: int = 1,
     progress: bool = True,
     ray: str | None = None,
+    exclude: tuple[Path, ...] = (),
 ) -> dict:
     """Generate ``preset.routes`` routes into ``out`` with ``workers`` local processes or as
     Ray tasks (``ray``: an address, ``auto`` or ``local``); returns the summary (also written
     there). A route is a function of (seed, index, preset) only: every engine writes the
-    same bytes."""
+    same bytes. A route also in one of the ``exclude`` datasets is re-drawn (the next
+    attempt), so the output shares no route with them."""
     from tqdm import tqdm
 
     from datamodules.errors import DataError
@@ -387,12 +431,16 @@ def generate(
     except DataError as exc:
         raise SimError(exc.problem, exc.fix) from None
     out = Path(out)
-    create_context().release()
+    if "ctx" not in _WORKER:
+        # Fail early without EGL. Not once this process renders: releasing a second
+        # context leaves the cached one no longer current, and its frames unrendered.
+        create_context().release()
     for name in preset.towns:
         TownNetwork(build_town(get_town(name)))
     _check_output(out)
     _clean_partial(out)
-    jobs = [RouteJob(i, seed, preset, out) for i in range(preset.routes)]
+    excluded = excluded_fingerprints(exclude)
+    jobs = [RouteJob(i, seed, preset, out, frozenset(excluded)) for i in range(preset.routes)]
     results: list[dict] = []
     t0 = time.perf_counter()
     bar = tqdm(total=len(jobs), desc=f"generate {preset.name}", unit="route", disable=not progress)
@@ -409,7 +457,14 @@ def generate(
         bar.close()
     seconds = time.perf_counter() - t0
     write_index(out)
-    summary = summarize(results, preset, seed, seconds, engine.label)
+    summary = summarize(
+        results,
+        preset,
+        seed,
+        seconds,
+        engine.label,
+        {"roots": [str(p) for p in exclude], "routes": len(excluded)} if exclude else None,
+    )
     atomic_write_text(out / SUMMARY_FILE, json.dumps(summary, indent=2) + "\n")
     return summary
 

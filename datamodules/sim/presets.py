@@ -1,5 +1,6 @@
 """Dataset presets of the embedded simulator: ``tiny`` for tests, ``quick`` for the main job,
-``mini`` for the embedded benchmark."""
+``mini`` for the embedded benchmark, ``pretrain`` for the image encoder's dense pretraining
+(its own seed, dense targets on)."""
 
 from __future__ import annotations
 
@@ -25,6 +26,10 @@ class DatasetPreset:
     warmup_s: float
     masks: bool = True
     attempts: int = 6
+    dense_targets: bool = False
+    # The seed when --seed is not given: a preset whose routes must differ from the
+    # benchmark's (seed 0) has its own.
+    default_seed: int = 0
 
     def __post_init__(self) -> None:
         if self.routes < 1:
@@ -84,6 +89,20 @@ PRESETS: dict[str, DatasetPreset] = {
         max_frames=300,
         min_frames=80,
         warmup_s=20.0,
+    ),
+    # 225 routes = 5 per (town, weather) pair, <= 27,000 frames: about 10 min on 2 workers.
+    "pretrain": DatasetPreset(
+        name="pretrain",
+        routes=225,
+        towns=ALL_TOWNS,
+        weathers=ALL_WEATHERS,
+        resolution=(256, 192),
+        route_length_m=(150.0, 500.0),
+        max_frames=120,
+        min_frames=60,
+        warmup_s=20.0,
+        dense_targets=True,
+        default_seed=1000,
     ),
 }
 

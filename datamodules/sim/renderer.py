@@ -3,8 +3,10 @@
 All four rig cameras render into one framebuffer stacked like LMDrive's ``rgb_full``
 (front, left, right, rear from top to bottom). A second colour attachment receives each
 fragment's actor id, so the instance masks give exact per-view visibility at no extra
-geometry cost. Static town geometry stays in one buffer, drawn tile by tile after
-frustum and fog culling; road users and signal heads are instanced meshes.
+geometry cost. With dense targets a third attachment receives each fragment's road-layout
+class and the depth buffer of the same pass is read back as metric depth
+(``datamodules/sim/dense.py``). Static town geometry stays in one buffer, drawn tile by
+tile after frustum and fog culling; road users and signal heads are instanced meshes.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from datamodules.lmdrive.conventions import CAMERA_RIG, Camera
+from datamodules.sim.dense import LAYOUT_IGNORE, LAYOUT_LIGHT, LAYOUT_OTHER, depth_units
 from datamodules.sim.errors import SimError
 from datamodules.sim.meshes import MESH_FOR_TYPE, MESHES
 from datamodules.sim.scene import StaticScene
@@ -29,6 +32,10 @@ SIGNAL_HEAD_Z = 2.9
 SIGNAL_SIZE = (0.35, 0.35, 1.0)
 INSTANCE_FLOATS = 17
 MAX_INSTANCES = 4096
+# The sky is drawn at this NDC depth, behind all geometry nearer than SKY_DEPTH_M.
+SKY_NDC_Z = 0.9999
+# Depth read back within this of the sky's is sky (the depth buffer's step there is ~4 cm).
+SKY_MARGIN_M = 1.0
 
 VEHICLE_PALETTE = np.array(
     [
@@ -91,8 +98,10 @@ in vec3 v_color;
 flat in float v_emissive;
 flat in float v_material;
 flat in uint v_id;
+flat in uint v_layout;
 layout(location = 0) out vec4 frag_color;
 layout(location = 1) out uint frag_id;
+layout(location = 2) out uint frag_layout;
 void main() {
     vec3 n = normalize(v_normal);
     vec3 col;
@@ -121,6 +130,7 @@ void main() {
     float fog = exp(-fog_density * dist * dist);
     frag_color = vec4(mix(horizon, col, fog), 1.0);
     frag_id = v_id;
+    frag_layout = v_layout;
 }
 """
 
@@ -131,12 +141,14 @@ in vec3 in_pos;
 in vec3 in_normal;
 in vec3 in_color;
 in float in_paint;
+in float in_layout;
 out vec3 v_pos;
 out vec3 v_normal;
 out vec3 v_color;
 flat out float v_emissive;
 flat out float v_material;
 flat out uint v_id;
+flat out uint v_layout;
 void main() {
     v_pos = in_pos;
     v_normal = in_normal;
@@ -144,6 +156,7 @@ void main() {
     v_emissive = 0.0;
     v_material = in_paint;
     v_id = 0u;
+    v_layout = uint(in_layout + 0.5);
     gl_Position = view_proj * vec4(in_pos, 1.0);
 }
 """
@@ -169,6 +182,7 @@ out vec3 v_color;
 flat out float v_emissive;
 flat out float v_material;
 flat out uint v_id;
+flat out uint v_layout;
 void main() {
     float c = cos(i_yaw);
     float s = sin(i_yaw);
@@ -199,6 +213,8 @@ void main() {
     }
     v_color = col;
     v_id = paint == 9 ? 0u : uint(i_id + 0.5);
+    // Signal heads carry id 0; every other instance is a road user (its shadow included).
+    v_layout = i_id < 0.5 ? LAYOUT_LIGHT : LAYOUT_IGNORE;
     gl_Position = view_proj * vec4(world, 1.0);
 }
 """
@@ -207,7 +223,7 @@ _SKY_VS = """
 #version 330
 in vec2 in_ndc;
 out vec2 v_ndc;
-void main() { v_ndc = in_ndc; gl_Position = vec4(in_ndc, 0.9999, 1.0); }
+void main() { v_ndc = in_ndc; gl_Position = vec4(in_ndc, SKY_NDC_Z, 1.0); }
 """
 
 _SKY_FS = """
@@ -221,6 +237,7 @@ uniform int night;
 in vec2 v_ndc;
 layout(location = 0) out vec4 frag_color;
 layout(location = 1) out uint frag_id;
+layout(location = 2) out uint frag_layout;
 void main() {
     vec4 a = inv_view_proj * vec4(v_ndc, -1.0, 1.0);
     vec4 b = inv_view_proj * vec4(v_ndc, 1.0, 1.0);
@@ -233,8 +250,22 @@ void main() {
     }
     frag_color = vec4(col, 1.0);
     frag_id = 0u;
+    frag_layout = LAYOUT_OTHER;
 }
 """
+
+
+def _shader(source: str) -> str:
+    """A shader with the constants it shares with Python defined after its version line."""
+    version, rest = source.lstrip().split("\n", 1)
+    defines = {
+        "LAYOUT_LIGHT": f"{LAYOUT_LIGHT}u",
+        "LAYOUT_IGNORE": f"{LAYOUT_IGNORE}u",
+        "LAYOUT_OTHER": f"{LAYOUT_OTHER}u",
+        "SKY_NDC_Z": repr(SKY_NDC_Z),
+    }
+    lines = "".join(f"#define {k} {v}\n" for k, v in defines.items())
+    return f"{version}\n{lines}{rest}"
 
 
 def _load_triton_first() -> None:
@@ -306,10 +337,23 @@ def camera_pose(
     return eye, ego_yaw + cam.yaw_ego_rad
 
 
+def linear_depth(window_z: np.ndarray) -> np.ndarray:
+    """Depth-buffer values in [0, 1] to metres along the camera axis (the projection's
+    near and far planes)."""
+    n, f = NEAR_M, FAR_M
+    ndc = 2.0 * np.asarray(window_z, dtype=np.float64) - 1.0
+    return 2.0 * f * n / (f + n - ndc * (f - n))
+
+
+SKY_DEPTH_M = float(linear_depth(np.array((SKY_NDC_Z + 1.0) / 2.0)))
+
+
 @dataclass
 class RenderOutput:
     rgb: np.ndarray  # [4H, W, 3] uint8, views stacked front/left/right/rear
     ids: np.ndarray | None  # [4H, W] uint16 actor ids, 0 for background
+    depth: np.ndarray | None = None  # [4H, W] uint16 centimetres (datamodules.sim.dense)
+    layout: np.ndarray | None = None  # [4H, W] uint8 road-layout classes
 
 
 class Renderer:
@@ -323,12 +367,19 @@ class Renderer:
         self.width, self.height = width, height
         self.scene = scene
         ctx = self.ctx
-        self.static_prog = ctx.program(vertex_shader=_STATIC_VS, fragment_shader=_COMMON_FS)
-        self.actor_prog = ctx.program(vertex_shader=_ACTOR_VS, fragment_shader=_COMMON_FS)
-        self.sky_prog = ctx.program(vertex_shader=_SKY_VS, fragment_shader=_SKY_FS)
+        common_fs = _shader(_COMMON_FS)
+        self.static_prog = ctx.program(vertex_shader=_shader(_STATIC_VS), fragment_shader=common_fs)
+        self.actor_prog = ctx.program(vertex_shader=_shader(_ACTOR_VS), fragment_shader=common_fs)
+        self.sky_prog = ctx.program(
+            vertex_shader=_shader(_SKY_VS), fragment_shader=_shader(_SKY_FS)
+        )
         self.static_vbo = ctx.buffer(scene.vertices.astype("f4").tobytes())
+        self.layout_vbo = ctx.buffer(scene.layout.astype("f4").tobytes())
         layout = ("3f 3f 3f 1f", "in_pos", "in_normal", "in_color", "in_paint")
-        self.static_vao = ctx.vertex_array(self.static_prog, [(self.static_vbo, *layout)])
+        self.static_vao = ctx.vertex_array(
+            self.static_prog,
+            [(self.static_vbo, *layout), (self.layout_vbo, "1f", "in_layout")],
+        )
         sky = np.array([[-1, -1], [3, -1], [-1, 3]], dtype="f4")
         self.sky_vao = ctx.vertex_array(
             self.sky_prog, [(ctx.buffer(sky.tobytes()), "2f", "in_ndc")]
@@ -362,6 +413,9 @@ class Renderer:
         self.fbo = ctx.framebuffer(
             color_attachments=[self.color_rb, self.id_rb], depth_attachment=self.depth_rb
         )
+        # Built on the first frame that asks for dense targets: without them no fragment
+        # writes the layout attachment.
+        self.dense_fbo = None
         self.proj = projection_matrix(width, height, CAMERA_RIG[0].fov_deg)
         self.tile_boxes = np.array([t[2] for t in scene.tiles])  # [n, 2, 3]
         self.tile_detail = np.array([t[3] for t in scene.tiles], dtype=bool)
@@ -459,18 +513,32 @@ class Renderer:
         keep = np.nonzero(~(outside | (dist > limit)))[0]
         return keep[np.argsort(dist[keep], kind="stable")]
 
-    def render(self, ego, actors, heads, weather: Weather, masks: bool = True) -> RenderOutput:
+    def _dense_framebuffer(self):
+        if self.dense_fbo is None:
+            size = (self.width, self.height * len(CAMERA_RIG))
+            self.layout_rb = self.ctx.renderbuffer(size, components=1, dtype="u1")
+            self.dense_fbo = self.ctx.framebuffer(
+                color_attachments=[self.color_rb, self.id_rb, self.layout_rb],
+                depth_attachment=self.depth_rb,
+            )
+        return self.dense_fbo
+
+    def render(
+        self, ego, actors, heads, weather: Weather, masks: bool = True, dense: bool = False
+    ) -> RenderOutput:
         """Draw the rig's four views of one frame.
 
         ``ego`` and ``actors`` carry SUMO-frame centres and yaws; ``heads`` is a list of
-        (LightHead, LightState). The ego itself is not drawn.
+        (LightHead, LightState). The ego itself is not drawn. ``dense`` also returns the
+        pass's depth and road layout (the colour and id pixels are the same either way).
         """
         ctx, w, h = self.ctx, self.width, self.height
-        self.fbo.use()
+        fbo = self._dense_framebuffer() if dense else self.fbo
+        fbo.use()
         ctx.enable(self.mgl.DEPTH_TEST)
         # Every surface is wound counter-clockwise seen from outside: back faces are skipped.
         ctx.enable(self.mgl.CULL_FACE)
-        self.fbo.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
+        fbo.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
         if weather.weather_id != self._weather_id:
             for prog in (self.static_prog, self.actor_prog, self.sky_prog):
                 self._set_weather(weather, prog)
@@ -486,7 +554,7 @@ class Renderer:
             eye, yaw = camera_pose(cam, ego.x, ego.y, ego.yaw)
             view_proj = self.proj @ view_matrix(eye, yaw)
             vp_bytes = view_proj.T.astype("f4").tobytes()
-            self.fbo.viewport = (0, (len(CAMERA_RIG) - 1 - i) * h, w, h)
+            fbo.viewport = (0, (len(CAMERA_RIG) - 1 - i) * h, w, h)
             for prog in (self.static_prog, self.actor_prog):
                 prog["view_proj"].write(vp_bytes)
                 self._set(prog, "cam_pos", tuple(eye))
@@ -506,14 +574,21 @@ class Renderer:
             self.static_vao.render(self.mgl.TRIANGLES, vertices=count, first=first)
             self.sky_prog["inv_view_proj"].write(np.linalg.inv(view_proj).T.astype("f4").tobytes())
             self.sky_vao.render(self.mgl.TRIANGLES)
-        rgb = np.frombuffer(self.fbo.read(components=3, attachment=0), dtype=np.uint8)
-        rgb = rgb.reshape(h * len(CAMERA_RIG), w, 3)[::-1]
-        ids = None
+        rows = h * len(CAMERA_RIG)
+        rgb = np.frombuffer(fbo.read(components=3, attachment=0), dtype=np.uint8)
+        rgb = rgb.reshape(rows, w, 3)[::-1]
+        ids = depth = layout = None
         if masks:
-            raw = self.fbo.read(components=1, attachment=1, dtype="u2")
-            ids = np.frombuffer(raw, dtype=np.uint16).reshape(h * len(CAMERA_RIG), w)[::-1]
+            raw = fbo.read(components=1, attachment=1, dtype="u2")
+            ids = np.frombuffer(raw, dtype=np.uint16).reshape(rows, w)[::-1]
+        if dense:
+            raw = fbo.read(components=1, attachment=-1, dtype="f4")
+            metres = linear_depth(np.frombuffer(raw, dtype=np.float32).reshape(rows, w)[::-1])
+            depth = depth_units(metres, metres < SKY_DEPTH_M - SKY_MARGIN_M)
+            raw = fbo.read(components=1, attachment=2, dtype="u1")
+            layout = np.frombuffer(raw, dtype=np.uint8).reshape(rows, w)[::-1]
         return RenderOutput(
-            np.ascontiguousarray(rgb), None if ids is None else np.ascontiguousarray(ids)
+            *(None if a is None else np.ascontiguousarray(a) for a in (rgb, ids, depth, layout))
         )
 
     def release(self) -> None:

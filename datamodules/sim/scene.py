@@ -15,6 +15,13 @@ from dataclasses import dataclass
 import numpy as np
 import sumolib
 
+from datamodules.sim.dense import (
+    LAYOUT_MARKING,
+    LAYOUT_OTHER,
+    LAYOUT_ROAD,
+    LAYOUT_SIDEWALK,
+    LAYOUT_ZEBRA,
+)
 from datamodules.sim.meshes import VERTEX_FLOATS, box, quad
 
 TILE_M = 80.0
@@ -56,6 +63,7 @@ class StaticScene:
     """Triangles of the town sorted by tile, with each tile's vertex range and bounds."""
 
     vertices: np.ndarray  # [n, VERTEX_FLOATS] float32
+    layout: np.ndarray  # [n] float32 road-layout class of each vertex (datamodules.sim.dense)
     tiles: list[tuple[int, int, np.ndarray, bool]]  # (first vertex, count, aabb [2, 3], detail)
     backdrop: tuple[int, int]  # vertex range of the ground, drawn after the near tiles
     bounds: tuple[float, float, float, float]
@@ -251,6 +259,12 @@ def _tree(x: float, y: float, rng: random.Random) -> list[np.ndarray]:
     ]
 
 
+def _classed(parts: list[np.ndarray], layout: int) -> list[np.ndarray]:
+    """Triangles with their road-layout class as one more column, which travels with them
+    through the tiling and is split off at the end."""
+    return [np.hstack([p, np.full((len(p), 1), layout, np.float32)]) for p in parts]
+
+
 def build_scene(net: sumolib.net.Net, seed: int, lights: list) -> StaticScene:
     """Build the town's static triangles; ``lights`` are the signal heads (for their poles)."""
     rng = random.Random(seed)
@@ -262,23 +276,24 @@ def build_scene(net: sumolib.net.Net, seed: int, lights: list) -> StaticScene:
     counts = {"buildings": 0, "trees": 0}
     occ = _Occupancy(bounds)
     m = GROUND_MARGIN_M
-    parts.append(
-        quad(
-            [
-                (xmin - m, ymin - m, -0.02),
-                (xmax + m, ymin - m, -0.02),
-                (xmax + m, ymax + m, -0.02),
-                (xmin - m, ymax + m, -0.02),
-            ],
-            (0, 0, 1),
-            GRASS,
-        )
+    ground = quad(
+        [
+            (xmin - m, ymin - m, -0.02),
+            (xmax + m, ymin - m, -0.02),
+            (xmax + m, ymax + m, -0.02),
+            (xmin - m, ymax + m, -0.02),
+        ],
+        (0, 0, 1),
+        GRASS,
     )
+    parts.extend(_classed([ground], LAYOUT_OTHER))
     for node in net.getNodes():
         shape = node.getShape()
         if len(shape) >= 3:
             poly = np.asarray(shape)[:, :2]
-            parts.append(_flat_polygon(poly, JUNCTION_Z, JUNCTION_ASPHALT, MAT_ROAD))
+            parts.extend(
+                _classed([_flat_polygon(poly, JUNCTION_Z, JUNCTION_ASPHALT, MAT_ROAD)], LAYOUT_ROAD)
+            )
             occ.mark_polygon(poly)
     for edge in net.getEdges(withInternal=True):
         func = edge.getFunction()
@@ -287,35 +302,39 @@ def build_scene(net: sumolib.net.Net, seed: int, lights: list) -> StaticScene:
             width = lane.getWidth()
             if func == "walkingarea":
                 if len(shape) >= 3:
-                    parts.append(_flat_polygon(shape, SIDEWALK_Z, SIDEWALK))
+                    parts.extend(
+                        _classed([_flat_polygon(shape, SIDEWALK_Z, SIDEWALK)], LAYOUT_SIDEWALK)
+                    )
                     occ.mark_polygon(shape)
                 continue
             if func == "crossing":
-                details.extend(_zebra(shape, width))
+                details.extend(_classed(_zebra(shape, width), LAYOUT_ZEBRA))
                 continue
             if func == "internal" or len(shape) < 2:
                 continue
             occ.mark_band(shape, width / 2.0 + 0.5)
             if _is_sidewalk(lane):
-                parts.append(_strip(shape, width, SIDEWALK_Z, SIDEWALK))
-                parts.append(_curb(_offset_polyline(shape, width / 2.0), SIDEWALK_Z))
+                sidewalk = _strip(shape, width, SIDEWALK_Z, SIDEWALK)
+                curb = _curb(_offset_polyline(shape, width / 2.0), SIDEWALK_Z)
+                parts.extend(_classed([sidewalk, curb], LAYOUT_SIDEWALK))
             else:
-                parts.append(_strip(shape, width, ROAD_Z, ASPHALT, MAT_ROAD))
+                road = _strip(shape, width, ROAD_Z, ASPHALT, MAT_ROAD)
+                parts.extend(_classed([road], LAYOUT_ROAD))
         if func == "":
-            details.extend(_markings(edge))
+            details.extend(_classed(_markings(edge), LAYOUT_MARKING))
     for head in lights:
         x, y = head.x, head.y
-        details.append(box((x, y, 1.9), (0.18, 0.18, 3.8), POLE))
-        details.append(_stop_line(net, head))
-    parts.extend(_buildings(net, occ, rng, counts))
-    details.extend(_trees(net, occ, rng, counts, bounds))
+        details.extend(_classed([box((x, y, 1.9), (0.18, 0.18, 3.8), POLE)], LAYOUT_OTHER))
+        details.extend(_classed([_stop_line(net, head)], LAYOUT_MARKING))
+    parts.extend(_classed(_buildings(net, occ, rng, counts), LAYOUT_OTHER))
+    details.extend(_classed(_trees(net, occ, rng, counts, bounds), LAYOUT_OTHER))
     return _tile(_stack(parts), _stack(details), bounds, counts)
 
 
 def _stack(parts: list[np.ndarray]) -> np.ndarray:
     parts = [p for p in parts if len(p)]
     if not parts:
-        return np.empty((0, VERTEX_FLOATS), np.float32)
+        return np.empty((0, VERTEX_FLOATS + 1), np.float32)
     return np.vstack(parts).astype(np.float32)
 
 
@@ -450,7 +469,7 @@ def _trees(net, occ: _Occupancy, rng: random.Random, counts: dict, bounds) -> li
 def _tile_group(vertices: np.ndarray, base: int, detail: bool) -> tuple[np.ndarray, list, int]:
     """Sort one group's triangles into square tiles by centroid; oversized triangles (the
     ground) come first and are returned as a count, not a tile."""
-    tris = vertices.reshape(-1, 3, VERTEX_FLOATS)
+    tris = vertices.reshape(-1, 3, vertices.shape[-1])
     if len(tris) == 0:
         return tris, [], 0
     cent = tris[:, :, :2].mean(axis=1)
@@ -475,7 +494,8 @@ def _tile_group(vertices: np.ndarray, base: int, detail: bool) -> tuple[np.ndarr
 def _tile(structure: np.ndarray, detail: np.ndarray, bounds, counts) -> StaticScene:
     tris_s, tiles_s, n_big = _tile_group(structure, 0, False)
     tris_d, tiles_d, _ = _tile_group(detail, len(tris_s) * 3, True)
-    vertices = np.concatenate(
-        [tris_s.reshape(-1, VERTEX_FLOATS), tris_d.reshape(-1, VERTEX_FLOATS)]
-    )
-    return StaticScene(vertices, tiles_s + tiles_d, (0, n_big * 3), bounds, counts)
+    columns = structure.shape[-1]
+    rows = np.concatenate([tris_s.reshape(-1, columns), tris_d.reshape(-1, columns)])
+    vertices = np.ascontiguousarray(rows[:, :VERTEX_FLOATS])
+    layout = np.ascontiguousarray(rows[:, VERTEX_FLOATS])
+    return StaticScene(vertices, layout, tiles_s + tiles_d, (0, n_big * 3), bounds, counts)

@@ -5,7 +5,8 @@ GNSS ``gps_x/gps_y``, compass ``theta``, ``actors_data`` with ``tpe`` codes). Wh
 lacks lives under new names: ``meta.json`` (town, weather, seed, rig, versions),
 ``sim_actors.json`` (each actor's class, type and height), ``sim_state/`` (per-frame
 simulator facts used for the generation statistics) and ``instance_full/`` (16-bit
-per-pixel actor ids, the four views stacked like ``rgb_full``).
+per-pixel actor ids, the four views stacked like ``rgb_full``); with dense targets also
+``depth_full/``, ``layout_full/`` and ``dense_targets.json`` (``datamodules/sim/dense.py``).
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from datamodules.lmdrive.conventions import (
     RoadOption,
     compass_from_world_yaw,
 )
+from datamodules.sim.dense import DENSE_FILE, DEPTH_DIR, LAYOUT_DIR, conventions
 from datamodules.sim.episode import Actor, Episode, Frame, LightHead
 from datamodules.sim.route_plan import ExpertPlanners
 from datamodules.sim.weather import Weather
@@ -235,10 +237,11 @@ def sim_state_json(frame: Frame, flags: FrameFlags) -> dict:
 class RouteWriter:
     """Writes a route into ``<root>/.tmp-<name>`` and renames it into place when complete."""
 
-    def __init__(self, root: Path, name: str, masks: bool):
+    def __init__(self, root: Path, name: str, masks: bool, dense: bool = False):
         self.root = root
         self.name = name
         self.masks = masks
+        self.dense = dense
         self.tmp = root / f".tmp-{name}"
         self.final = root / name
         if self.tmp.exists():
@@ -251,6 +254,8 @@ class RouteWriter:
         ]
         if masks:
             folders.append("instance_full")
+        if dense:
+            folders += [DEPTH_DIR, LAYOUT_DIR]
         for folder in folders:
             (self.tmp / folder).mkdir(parents=True)
 
@@ -264,6 +269,8 @@ class RouteWriter:
         lights: dict[int, LightHead],
         rgb: np.ndarray,
         ids: np.ndarray | None,
+        depth: np.ndarray | None = None,
+        layout: np.ndarray | None = None,
     ) -> None:
         measurements = measurements_json(frame, step, flags, weather)
         actors, far = actor_rows(frame, lights)
@@ -280,9 +287,16 @@ class RouteWriter:
             )
         if self.masks and ids is not None:
             Image.fromarray(ids).save(self.tmp / "instance_full" / f"{stem}.png", compress_level=1)
+        if self.dense:
+            if depth is None or layout is None:
+                raise ValueError("a dense-target route needs every frame's depth and layout")
+            Image.fromarray(depth).save(self.tmp / DEPTH_DIR / f"{stem}.png", compress_level=1)
+            Image.fromarray(layout).save(self.tmp / LAYOUT_DIR / f"{stem}.png", compress_level=1)
 
     def finish(self, meta: dict, actors: dict) -> Path:
         (self.tmp / "sim_actors.json").write_text(json.dumps(actors, indent=1, sort_keys=True))
+        if self.dense:
+            (self.tmp / DENSE_FILE).write_text(json.dumps(conventions(), indent=2, sort_keys=True))
         # meta.json last: its presence marks a complete route, and the rename publishes it.
         (self.tmp / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
         if self.final.exists():
