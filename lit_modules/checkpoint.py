@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import torch
@@ -36,7 +37,11 @@ def load_module(path: Path | str, map_location: str = "cpu") -> tuple[LadderModu
     entry = ckpt[CHECKPOINT_KEY]
     cfg = ModelConfig.from_dict(entry["model_config"])
     hp = ckpt.get("hyper_parameters", {})
-    module = LadderModule(cfg, lr=hp.get("lr", 2e-4), weight_decay=hp.get("weight_decay", 1e-4))
+    # The state dict holds every weight: the pretrained file the run started from is not
+    # read again (it need not exist where the checkpoint is used).
+    bare = replace(cfg, encoder=replace(cfg.encoder, pretrained_path=None))
+    module = LadderModule(bare, lr=hp.get("lr", 2e-4), weight_decay=hp.get("weight_decay", 1e-4))
+    module.cfg = module.model.cfg = cfg
     try:
         module.load_state_dict(ckpt["state_dict"], strict=True)
     except RuntimeError as exc:

@@ -14,6 +14,7 @@ from lit_modules.diagnostics import ActorInterfaceHealth, slot_report
 from lit_modules.losses import compute_losses
 from lit_modules.metrics import ADE, FDE, HorizonL2, horizon_names
 from lit_modules.models import build_model, privileged_inputs
+from lit_modules.pretrain_data import check_disjoint
 from lit_modules.provenance import provenance
 
 CHECKPOINT_KEY = "ru_sidecar"
@@ -95,6 +96,10 @@ class LadderModule(L.LightningModule):
                 f"data.teacher={teacher!r} but config {self.cfg.config_id!r} has no teacher loss; "
                 "set data.teacher to none or use a teacher-aligned configuration"
             )
+        if self.cfg.encoder.pretrained_path and stage == "fit":
+            # The pretraining routes must be none of the training data's (any split).
+            routes = [r.path for ds in getattr(dm, "datasets", {}).values() for r in ds.routes]
+            check_disjoint(self.cfg.encoder.pretrained_path, routes)
         if not self.cfg.deployable and not getattr(dm, "sidecar_in_eval", True):
             raise ConfigError(
                 f"{self.cfg.interface} reads the actor table at evaluation: set data.sidecar_in_eval=true"

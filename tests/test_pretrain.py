@@ -238,3 +238,48 @@ def test_views_and_targets_share_the_input_size(dense_tiny):
     assert data.depth.shape == data.layout.shape == (frames * len(VIEWS), 48, 64)
     full = _png(routes[0].path, LAYOUT_DIR, 0)
     np.testing.assert_array_equal(data.layout[0], full[:96][1::2, 1::2])
+
+
+def test_a_fit_refuses_data_the_weights_were_pretrained_on_and_checkpoints_need_no_weights(
+    pretrained, dense_tiny, tmp_path
+):
+    from types import SimpleNamespace
+
+    from lit_modules.checkpoint import load_module
+    from lit_modules.config import ModelConfig
+    from lit_modules.module import LadderModule
+
+    out, other = pretrained
+    cfg = ModelConfig(
+        config_id="plain_wp",
+        interface="plain",
+        encoder=EncoderConfig(backbone=BACKBONE, pretrained_path=str(out), image_size=(64, 48)),
+    )
+    module = LadderModule(cfg)
+
+    def data(routes):
+        ds = SimpleNamespace(routes=[SimpleNamespace(path=p) for p in routes])
+        return SimpleNamespace(datamodule=SimpleNamespace(datasets={"train": ds}, teacher="none"))
+
+    module._trainer = data(_routes(other))
+    module.setup("fit")  # disjoint: accepted
+    module._trainer = data(_routes(dense_tiny))
+    with pytest.raises(DataError, match="pretraining routes"):
+        module.setup("fit")
+    # A checkpoint holds every weight: it loads where the pretrained file is gone.
+    ckpt = tmp_path / "run.ckpt"
+    torch.save(
+        {
+            "state_dict": module.state_dict(),
+            "ru_sidecar": {"model_config": cfg.to_dict(), "run_config": None},
+        },
+        ckpt,
+    )
+    moved = tmp_path / "moved.safetensors"
+    shutil.move(out, moved)
+    try:
+        loaded, _ = load_module(ckpt)
+    finally:
+        shutil.move(moved, out)
+    assert loaded.cfg == cfg
+    assert all(torch.equal(v, loaded.state_dict()[k]) for k, v in module.state_dict().items())
