@@ -264,7 +264,11 @@ def render(config_id: str, preset: str, seed: int = 0) -> dict:
             "config": {
                 "config_id": config_id,
                 "interface": interface,
-                "encoder": {"backbone": p["encoder"]["backbone"], "pretrained_path": None},
+                "encoder": {
+                    "backbone": p["encoder"]["backbone"],
+                    "pretrained_path": p["encoder"].get("pretrained_path"),
+                    "history_grad": p["encoder"].get("history_grad", True),
+                },
                 "planner": p["planner"],
                 "losses": losses,
                 "n_slots": N_SLOTS,
@@ -274,6 +278,7 @@ def render(config_id: str, preset: str, seed: int = 0) -> dict:
             "weight_decay": 1.0e-4,
             "lr_schedule": p["recipe"]["lr_schedule"],
             "warmup_steps": p["recipe"]["warmup_steps"],
+            "fused_adamw": True,
         },
         "data": data,
         "run": {**p["run"], "resume": True},

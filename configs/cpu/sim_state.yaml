@@ -18,6 +18,7 @@ model:
     encoder:
       backbone: mobilenetv3_small_050
       pretrained_path: null
+      history_grad: true
     planner:
       hidden: 128
       layers: 2
@@ -43,6 +44,7 @@ model:
   weight_decay: 0.0001
   lr_schedule: constant
   warmup_steps: 0
+  fused_adamw: true
 data:
   root: data/quick
   image_size:

@@ -18,6 +18,7 @@ model:
     encoder:
       backbone: convnext_tiny
       pretrained_path: null
+      history_grad: true
     planner:
       hidden: 512
       layers: 8
@@ -43,6 +44,7 @@ model:
   weight_decay: 0.0001
   lr_schedule: constant
   warmup_steps: 0
+  fused_adamw: true
 data:
   root: data/lmdrive
   image_size:
