@@ -16,7 +16,8 @@ A *variant* is a step recipe: ``today`` (the step as the published ladder ran it
 preset's encoder, AdamW's per-parameter loop), ``preset`` (the preset as it stands: fused
 AdamW and its encoder), and either with ``+`` modifiers: ``+backbone=<timm name>``,
 ``+newest-grad`` / ``+history-grad`` (the gradient through the newest history frame only,
-or through all), ``+loop`` (per-parameter AdamW), ``+compile`` (``torch.compile``, inductor; its compile
+or through all), ``+frozen=K`` (the backbone's first K feature stages fixed), ``+loop``
+(per-parameter AdamW), ``+compile`` (``torch.compile``, inductor; its compile
 time is reported apart). Every (config, variant) runs in its own subprocess with the same
 thread count, so peak memory is per run; inside it the modes train the same model in
 interleaved rounds and the median round is reported. The first variant is the baseline of
@@ -99,13 +100,22 @@ def parse_variant(variant: str, preset: str) -> tuple[dict, list[str]]:
     base, *mods = variant.split("+")
     if base not in ("today", "preset"):
         raise SystemExit(f"unknown variant {variant!r}: start with today or preset")
-    settings = {"backbone": None, "history_grad": None, "fused": base == "preset", "compile": False}
+    settings = {
+        "backbone": None,
+        "history_grad": None,
+        "frozen_stages": None,
+        "fused": base == "preset",
+        "compile": False,
+    }
     if base == "today":
         settings["backbone"], settings["history_grad"] = TODAY_BACKBONE[preset], True
+        settings["frozen_stages"] = 0
     for mod in mods:
         key, _, value = mod.partition("=")
         if key == "backbone" and value:
             settings["backbone"] = value
+        elif key == "frozen" and value:
+            settings["frozen_stages"] = int(value)
         elif key == "newest-grad":
             settings["history_grad"] = False
         elif key == "history-grad":
@@ -368,7 +378,8 @@ def bench(
     round is reported."""
     cfg, data = model_config(config_id, preset)
     settings, _ = parse_variant(variant, preset)
-    encoder = {k: settings[k] for k in ("backbone", "history_grad") if settings[k] is not None}
+    keys = ("backbone", "history_grad", "frozen_stages")
+    encoder = {k: settings[k] for k in keys if settings[k] is not None}
     cfg = replace(cfg, encoder=replace(cfg.encoder, **encoder))
     if num_workers is not None:
         data = {**data, "num_workers": num_workers}

@@ -28,7 +28,12 @@ class EncoderConfig:
     ``history_grad``: whether the gradient flows through the older history frames too.
     With ``False`` they are encoded without it (as BEVFormer encodes its history), so the
     backward pass covers the newest frame only; every frame of a route is the newest
-    frame of some training sample, so the encoder still learns from all of them."""
+    frame of some training sample, so the encoder still learns from all of them.
+
+    ``frozen_stages``: the backbone's stem and first stages (timm's feature stages, from
+    the highest resolution) kept fixed, BatchNorm included, as detectron2 freezes the stem
+    and first stage of pretrained backbones: no backward at the resolutions where a step
+    costs most. Meant for a ``pretrained_path``; 0 trains every stage."""
 
     backbone: str = "mobilenetv3_small_050"
     pretrained_path: str | None = None
@@ -36,6 +41,7 @@ class EncoderConfig:
     views: int = 4
     history: int = H
     history_grad: bool = True
+    frozen_stages: int = 0
 
 
 @dataclass(frozen=True)

@@ -36,6 +36,29 @@ def load_local_weights(model: nn.Module, path: str) -> None:
         )
 
 
+def frozen_modules(backbone: nn.Module, stages: int) -> list[nn.Module]:
+    """The modules holding parameters or statistics from the stem through the
+    ``stages``-th feature stage, in order (timm's norm-and-activation layers hold their
+    own BatchNorm parameters beside child modules)."""
+    info = backbone.feature_info
+    if stages <= 0:
+        return []
+    if stages > len(info):
+        raise ConfigError(f"encoder.frozen_stages={stages}: the backbone has {len(info)} stages")
+    boundary = info.module_name(stages - 1)
+    out, inside_seen = [], False
+    for name, module in backbone.named_modules():
+        own = next(module.parameters(recurse=False), None) is not None
+        if not (own or next(module.buffers(recurse=False), None) is not None):
+            continue
+        inside = name == boundary or name.startswith(boundary + ".")
+        if inside_seen and not inside:
+            break
+        inside_seen |= inside
+        out.append(module)
+    return out
+
+
 class ImageEncoder(nn.Module):
     """Images ``[B, H, V, 3, h, w]`` uint8 to tokens ``[B, H*V*h'*w', d]``."""
 
@@ -71,6 +94,16 @@ class ImageEncoder(nn.Module):
         self.col_emb = nn.Parameter(torch.randn(fw, dim) * 0.02)
         self.views, self.history = cfg.views, cfg.history
         self.history_grad = cfg.history_grad
+        self.frozen = frozen_modules(self.backbone, cfg.frozen_stages)
+        for module in self.frozen:
+            for p in module.parameters(recurse=False):
+                p.requires_grad_(False)
+
+    def train(self, mode: bool = True) -> ImageEncoder:
+        super().train(mode)
+        for module in self.frozen:  # frozen BatchNorm keeps its statistics
+            module.eval()
+        return self
 
     def features(self, images: torch.Tensor) -> torch.Tensor:
         """Projected feature maps ``[B*H*V, d, h', w']`` of images ``[B, H, V, 3, h, w]``."""

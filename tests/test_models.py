@@ -418,3 +418,26 @@ def test_history_without_gradient_encodes_the_same_tokens_and_trains_on_the_newe
     assert stem.grad is None or not stem.grad.any()
     tokens[:, 2].sum().backward()
     assert stem.grad.abs().sum() > 0
+
+
+def test_frozen_stages_get_no_gradient_and_keep_their_batchnorm_statistics():
+    from lit_modules.encoder import ImageEncoder
+
+    torch.manual_seed(0)
+    enc = ImageEncoder(EncoderConfig(image_size=(64, 48), history=2, frozen_stages=2), 16)
+    stem, later = enc.backbone.conv_stem.weight, enc.backbone.blocks[-1][0]
+    frozen_bn = enc.backbone.bn1
+    before = frozen_bn.running_mean.clone()
+    enc.train()
+    assert not frozen_bn.training and enc.backbone.blocks[-1].training
+    images = torch.randint(0, 255, (2, 2, 4, 3, 48, 64), dtype=torch.uint8)
+    enc(images).sum().backward()
+    assert stem.grad is None and not stem.requires_grad
+    assert all(p.grad is not None for p in later.parameters())
+    assert torch.equal(frozen_bn.running_mean, before)
+    # The boundary is timm's second feature stage (blocks.0 of MobileNetV3): its parameters
+    # are frozen, those of the next block are not.
+    assert not any(p.requires_grad for p in enc.backbone.blocks[0].parameters())
+    assert all(p.requires_grad for p in enc.backbone.blocks[1].parameters())
+    with pytest.raises(ConfigError, match="frozen_stages"):
+        ImageEncoder(EncoderConfig(image_size=(64, 48), frozen_stages=9), 16)
