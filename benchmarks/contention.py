@@ -7,8 +7,8 @@ into a scheduler time slice. This measures, for each layout, the step time alone
 beside ``python -c "while True: pass"`` (one busy process per ``--competitors``):
 
 * ``loop T``: the training step of ``train_throughput.py`` (synthetic batches) in one
-  process with ``OMP_NUM_THREADS=T``, with the OpenMP wait policy left to the runtime and
-  with ``OMP_WAIT_POLICY=PASSIVE`` (threads sleep instead of spinning at barriers);
+  process with ``OMP_NUM_THREADS=T``, with the OpenMP runtime's wait policy (spin a while,
+  then sleep) and with ``OMP_WAIT_POLICY=PASSIVE`` (sleep at once: the package's default);
 * ``fit …``: the real ``python -m lit_modules.fit`` (loader, Lightning, callbacks) on a
   few routes, its per-step time from two run lengths (the difference removes start-up),
   with one process of T threads or with DDP over two single-threaded processes (gloo).
@@ -32,16 +32,20 @@ from pathlib import Path
 BENCH = Path(__file__).resolve().parent
 ROOT = BENCH.parent
 BUSY = "while True: pass"
+# The OpenMP runtime's own wait policy (spin, then sleep): an empty value, which libgomp
+# ignores (with a warning) and the package's PASSIVE default (lit_modules/__init__.py)
+# does not replace.
+RUNTIME = {"OMP_WAIT_POLICY": ""}
+PASSIVE = {"OMP_WAIT_POLICY": "PASSIVE"}
 # name: (kind, OpenMP threads, extra environment, DDP processes)
 LAYOUTS = {
-    "loop1": ("loop", 1, {}, 1),
-    "loop1-passive": ("loop", 1, {"OMP_WAIT_POLICY": "PASSIVE"}, 1),
-    "loop2": ("loop", 2, {}, 1),
-    "loop2-passive": ("loop", 2, {"OMP_WAIT_POLICY": "PASSIVE"}, 1),
-    "fit1": ("fit", 1, {}, 1),
-    "fit2": ("fit", 2, {}, 1),
-    "fit2-passive": ("fit", 2, {"OMP_WAIT_POLICY": "PASSIVE"}, 1),
-    "fit-ddp2x1": ("fit", 1, {}, 2),
+    "loop1": ("loop", 1, RUNTIME, 1),
+    "loop2": ("loop", 2, RUNTIME, 1),
+    "loop2-passive": ("loop", 2, PASSIVE, 1),
+    "fit1": ("fit", 1, PASSIVE, 1),
+    "fit2": ("fit", 2, RUNTIME, 1),
+    "fit2-passive": ("fit", 2, PASSIVE, 1),
+    "fit-ddp2x1": ("fit", 1, PASSIVE, 2),
 }
 
 
