@@ -11,10 +11,20 @@ from torch import nn
 
 from lit_modules.config import ConfigError, EncoderConfig
 
+REPOSITORY = Path(__file__).resolve().parent.parent
+
+
+def resolve_weights(path: str) -> Path:
+    """A weights path as given, or relative to the repository when it is not found from
+    the working directory (the presets name the shipped weights that way)."""
+    file = Path(path)
+    shipped = REPOSITORY / file
+    return shipped if not file.is_absolute() and not file.exists() and shipped.exists() else file
+
 
 def load_local_weights(model: nn.Module, path: str) -> None:
     """Pretrained weights from a local file only (never a hub download)."""
-    file = Path(path)
+    file = resolve_weights(path)
     if not file.exists():
         raise ConfigError(
             f"pretrained weights {file} do not exist; pass a local file or leave pretrained_path empty"

@@ -11,6 +11,7 @@ from torchmetrics import MetricCollection
 
 from lit_modules.config import ConfigError, ModelConfig
 from lit_modules.diagnostics import ActorInterfaceHealth, slot_report
+from lit_modules.encoder import resolve_weights
 from lit_modules.losses import compute_losses
 from lit_modules.metrics import ADE, FDE, HorizonL2, horizon_names
 from lit_modules.models import build_model, privileged_inputs
@@ -99,7 +100,7 @@ class LadderModule(L.LightningModule):
         if self.cfg.encoder.pretrained_path and stage == "fit":
             # The pretraining routes must be none of the training data's (any split).
             routes = [r.path for ds in getattr(dm, "datasets", {}).values() for r in ds.routes]
-            check_disjoint(self.cfg.encoder.pretrained_path, routes)
+            check_disjoint(resolve_weights(self.cfg.encoder.pretrained_path), routes)
         if not self.cfg.deployable and not getattr(dm, "sidecar_in_eval", True):
             raise ConfigError(
                 f"{self.cfg.interface} reads the actor table at evaluation: set data.sidecar_in_eval=true"
