@@ -20,7 +20,16 @@ HIGH = [False, True, False]
 
 
 def write(
-    dirpath, config, seed, fde, split="test", samples=SAMPLES, routes=ROUTES, name=None, diag=None
+    dirpath,
+    config,
+    seed,
+    fde,
+    split="test",
+    samples=SAMPLES,
+    routes=ROUTES,
+    name=None,
+    diag=None,
+    convergence=None,
 ):
     n = len(samples)
     rows = {f.name: [None] * n for f in record_schema()}
@@ -49,6 +58,8 @@ def write(
     if diag:
         rows.update(diag)
     table = pa.table(rows, schema=record_schema())
+    if convergence is not None:
+        table = table.replace_schema_metadata({"convergence": json.dumps(convergence)})
     pq.write_table(table, dirpath / (name or records_name(config, seed, split)))
 
 
@@ -245,3 +256,21 @@ def test_headroom_gates_and_actor_count_bins():
     assert covered == len(n)
     assert actor_count_bins(np.arange(100)) == [(0, 24), (25, 49), (50, 74), (75, 99)]
     assert actor_count_bins(np.array([3] * 95 + [9] * 5)) == [(3, 3), (9, 9)]
+
+
+def test_convergence_per_seed_in_the_main_table_and_its_label(tmp_path):
+    from reports.analysis import converged_label
+    from reports.markdown import main_table
+
+    still_improving = {"best_step": 2400, "last_step": 2400, "converged": False}
+    stopped = {"best_step": 6000, "last_step": 11000, "converged": True}
+    write(tmp_path, "plain_wp", 0, [2, 4, 3], convergence=stopped)
+    write(tmp_path, "plain_wp", 1, [2, 2, 2], convergence=still_improving)
+    write(tmp_path, "wp_student", 0, [2, 3, 3])
+    write(tmp_path, "wp_student", 1, [2, 2, 3])
+    main = {r["config"]: r for r in analyze(tmp_path)["main"]}
+    assert main["plain_wp"]["convergence"] == {"0": stopped, "1": still_improving}
+    assert converged_label(main["plain_wp"]) == "1/2"
+    assert converged_label(main["wp_student"]) == "–"  # records before the rule say nothing
+    table = main_table({"main": list(main.values())})
+    assert "| converged |" in table and "| 1/2 |" in table
