@@ -38,7 +38,8 @@ def test_a_subset_of_the_committed_records_rebuilds_their_rows_and_a_report(tmp_
     for section in ("main", "route_paired", "route_paired_vs_control"):
         want = rows(published, section)
         for key, row in rows(got, section).items():
-            assert row == want[key], (section, key)
+            # Every published figure again; fields a later analysis adds come on top.
+            assert {k: row[k] for k in want[key]} == want[key], (section, key)
     assert {r["config"] for r in got["main"]} == set(SUBSET)
     assert got["headroom"]["vision_headroom"] == published["headroom"]["vision_headroom"]
     assert got["headroom"]["privileged_headroom"] == published["headroom"]["privileged_headroom"]
