@@ -380,7 +380,8 @@ def bench(
     settings, _ = parse_variant(variant, preset)
     keys = ("backbone", "history_grad", "frozen_stages")
     encoder = {k: settings[k] for k in keys if settings[k] is not None}
-    cfg = replace(cfg, encoder=replace(cfg.encoder, **encoder))
+    # Weights do not change the speed: every variant starts from the same random init.
+    cfg = replace(cfg, encoder=replace(cfg.encoder, pretrained_path=None, **encoder))
     if num_workers is not None:
         data = {**data, "num_workers": num_workers}
     b = batch_size or data["batch_size"]

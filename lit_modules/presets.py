@@ -169,7 +169,15 @@ PRESETS = {
         "recipe": {"lr_schedule": "constant", "warmup_steps": 0, "scaled_sidecar_losses": False},
     },
     "cpu": {
-        "encoder": {"backbone": "mobilenetv3_small_050"},
+        # The embedded pretrained LCNet-0.35 (weights/, python -m lit_modules.pretrain), its
+        # first three feature stages (to 1/8 resolution) fixed, the gradient through the
+        # newest history frame only: the faster step of benchmarks/train_throughput.py.
+        "encoder": {
+            "backbone": "lcnet_035",
+            "pretrained_path": "weights/lcnet_035_pretrained.safetensors",
+            "history_grad": False,
+            "frozen_stages": 3,
+        },
         "planner": {
             "hidden": 128,
             "layers": 2,
@@ -268,6 +276,7 @@ def render(config_id: str, preset: str, seed: int = 0) -> dict:
                     "backbone": p["encoder"]["backbone"],
                     "pretrained_path": p["encoder"].get("pretrained_path"),
                     "history_grad": p["encoder"].get("history_grad", True),
+                    "frozen_stages": p["encoder"].get("frozen_stages", 0),
                 },
                 "planner": p["planner"],
                 "losses": losses,

@@ -16,9 +16,10 @@ model:
     config_id: ru_no_sel
     interface: student
     encoder:
-      backbone: mobilenetv3_small_050
-      pretrained_path: null
-      history_grad: true
+      backbone: lcnet_035
+      pretrained_path: weights/lcnet_035_pretrained.safetensors
+      history_grad: false
+      frozen_stages: 3
     planner:
       hidden: 128
       layers: 2

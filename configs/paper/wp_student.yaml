@@ -19,6 +19,7 @@ model:
       backbone: convnext_tiny
       pretrained_path: null
       history_grad: true
+      frozen_stages: 0
     planner:
       hidden: 512
       layers: 8
