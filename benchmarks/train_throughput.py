@@ -17,7 +17,9 @@ preset's encoder, AdamW's per-parameter loop), ``preset`` (the preset as it stan
 AdamW and its encoder), and either with ``+`` modifiers: ``+backbone=<timm name>``,
 ``+newest-grad`` / ``+history-grad`` (the gradient through the newest history frame only,
 or through all), ``+frozen=K`` (the backbone's first K feature stages fixed), ``+loop``
-(per-parameter AdamW), ``+compile`` (``torch.compile``, inductor; its compile
+(per-parameter AdamW), ``+features`` / ``+images`` (batches that carry the frozen stages'
+output from the frozen-feature cache, or the images), ``+compile`` (``torch.compile``,
+inductor; its compile
 time is reported apart). Every (config, variant) runs in its own subprocess with the same
 thread count, so peak memory is per run; inside it the modes train the same model in
 interleaved rounds and the median round is reported. The first variant is the baseline of
@@ -106,10 +108,11 @@ def parse_variant(variant: str, preset: str) -> tuple[dict, list[str]]:
         "frozen_stages": None,
         "fused": base == "preset",
         "compile": False,
+        "features": None,
     }
     if base == "today":
         settings["backbone"], settings["history_grad"] = TODAY_BACKBONE[preset], True
-        settings["frozen_stages"] = 0
+        settings["frozen_stages"], settings["features"] = 0, False
     for mod in mods:
         key, _, value = mod.partition("=")
         if key == "backbone" and value:
@@ -120,6 +123,8 @@ def parse_variant(variant: str, preset: str) -> tuple[dict, list[str]]:
             settings["history_grad"] = False
         elif key == "history-grad":
             settings["history_grad"] = True
+        elif key in ("features", "images"):
+            settings["features"] = key == "features"
         elif key == "loop":
             settings["fused"] = False
         elif key == "fused":
@@ -214,7 +219,11 @@ def make_step(model, forward, cfg, opt, clock: PhaseClock, autocast):
         with autocast():
             with clock.phase("forward"):
                 priv = privileged_inputs(cfg, batch["sidecar"]) if not cfg.deployable else {}
-                out = forward(batch["inputs"], priv)
+                if "frozen" in batch:
+                    with model.encoder.precomputed(batch["frozen"]["features"]):
+                        out = forward(batch["inputs"], priv)
+                else:
+                    out = forward(batch["inputs"], priv)
             with clock.phase("losses"):
                 loss = compute_losses(out, batch, cfg.losses)["total"]
         with clock.phase("backward"):
@@ -265,10 +274,11 @@ def _to(batch: dict, device) -> dict:
     }
 
 
-def real_batches(data: dict, mode: str, bench: dict, batch_size: int, device):
+def real_batches(data: dict, mode: str, bench: dict, batch_size: int, device, encoder=None):
     """Batches of the preset's DataModule (``cache`` or ``jpeg``) on the benchmark data,
     moved to ``device`` as Lightning does; yields ``(batch, seconds waited for it)``."""
     from datamodules.datamodule import LMDriveDataModule
+    from lit_modules.frozen_features import build_frozen_features
 
     keys = ("image_size", "views", "history", "num_workers", "pin_memory", "sample_interval")
     dm = LMDriveDataModule(
@@ -278,9 +288,12 @@ def real_batches(data: dict, mode: str, bench: dict, batch_size: int, device):
         cache_dir=bench["cache_dir"],
         batch_size=batch_size,
         split_ratio=(1.0, 0.0, 0.0),
+        frozen_features=encoder is not None and mode == "cache",
         **{k: data[k] for k in keys},
     )
     dm.setup("fit")
+    if dm.frozen_features:
+        dm.use_frozen_features(build_frozen_features(dm, encoder)["name"])
     while True:
         it = iter(dm.train_dataloader())
         while True:
@@ -294,18 +307,31 @@ def real_batches(data: dict, mode: str, bench: dict, batch_size: int, device):
             yield batch, time.perf_counter() - t0
 
 
+def with_frozen_features(batch: dict, encoder) -> dict:
+    """The batch as the frozen-feature cache serves it: the frozen stages' output of its
+    images in a ``frozen`` group, and black images of the same shape."""
+    images = batch["inputs"]["images"]
+    f = encoder.frozen_features(images)
+    frozen = {"features": f.reshape(*images.shape[:3], *f.shape[1:])}
+    blank = torch.zeros((), dtype=images.dtype, device=images.device).expand(images.shape)
+    return {**batch, "inputs": {**batch["inputs"], "images": blank}, "frozen": frozen}
+
+
 def batch_sources(
-    cfg: ModelConfig, data: dict, modes, bench_root, b: int, device, warm_up
+    cfg: ModelConfig, data: dict, modes, bench_root, b: int, device, warm_up, encoder=None
 ) -> dict[str, Iterator]:
     """One batch iterator per mode, each warmed up (the loader's start-up and whatever its
-    workers prefetched meanwhile are not timed)."""
+    workers prefetched meanwhile are not timed); with ``encoder``, batches carry its frozen
+    stages' output (the loader modes build the cache for the benchmark data first)."""
     sources = {}
     for mode in modes:
         if mode == "synthetic":
             fixed = synthetic_batch(cfg, b, device)
+            if encoder is not None:
+                fixed = with_frozen_features(fixed, encoder)
             sources[mode] = iter(lambda fixed=fixed: (fixed, 0.0), None)
         else:
-            sources[mode] = real_batches(data, mode, bench_root, b, device)
+            sources[mode] = real_batches(data, mode, bench_root, b, device, encoder)
         for _ in range(2 + (data["num_workers"] * 2 if mode != "synthetic" else 0)):
             warm_up(next(sources[mode])[0])
     return sources
@@ -399,8 +425,13 @@ def bench(
         return compiled(**inputs, **priv) if settings["compile"] else model.predict(inputs, **priv)
 
     step = make_step(model, forward, cfg, opt, clock, autocast)
+    encoder = getattr(model, "encoder", None)
+    split = encoder is not None and encoder.split is not None
+    features = settings["features"] if settings["features"] is not None else data["frozen_features"]
     t0 = time.perf_counter()
-    sources = batch_sources(cfg, data, modes, bench_root, b, device, step)
+    sources = batch_sources(
+        cfg, data, modes, bench_root, b, device, step, encoder if features and split else None
+    )
     warm_up_s = time.perf_counter() - t0
     if device.type == "cuda":
         torch.cuda.reset_peak_memory_stats()
@@ -412,6 +443,7 @@ def bench(
         "variant": variant,
         "backbone": cfg.encoder.backbone if cfg.capabilities.looks_at_cameras else "-",
         "fused_adamw": settings["fused"],
+        "frozen_features": bool(features and split),
         "warm_up_s": warm_up_s,
         "batch": b,
         "threads": torch.get_num_threads(),

@@ -14,6 +14,7 @@ from torch.utils.data import DataLoader, Subset
 from datamodules.constants import H, generator_hash
 from datamodules.dataset import SidecarDataset, sample_refs
 from datamodules.errors import DataError
+from datamodules.frame_cache.features import features_status, route_features
 from datamodules.frame_cache.store import CacheKey, RouteFrames, cache_dir
 from datamodules.lmdrive.conventions import VIEWS
 from datamodules.lmdrive.reader import Route, RouteInfo, list_routes
@@ -83,6 +84,10 @@ class LMDriveDataModule(L.LightningDataModule):
         images: read the camera images; off for models that never look at them, whose
             batches then carry black images of the contract's shape (no decoding, no copy).
             The sample set is the same either way.
+        frozen_features: training and validation batches carry the encoder's frozen
+            stages' output from the frozen-feature cache (a ``frozen`` group) and black
+            images, once :meth:`use_frozen_features` names the cache
+            (``python -m lit_modules.fit`` builds it and does); needs ``cache``.
 
     Under DDP each rank loads its own shard of every split (:mod:`datamodules.sampling`):
     run with ``trainer.use_distributed_sampler=false`` (``python -m lit_modules.fit`` sets it).
@@ -117,6 +122,7 @@ class LMDriveDataModule(L.LightningDataModule):
         cache: bool = False,
         cache_dir: str | None = None,
         images: bool = True,
+        frozen_features: bool = False,
     ):
         super().__init__()
         _check_arguments(teacher, teacher_file, views, history, sample_interval)
@@ -146,6 +152,13 @@ class LMDriveDataModule(L.LightningDataModule):
         self.cache_key = CacheKey(self.image_size, self.views) if cache else None
         self.cache_root = Path(cache_dir) if cache_dir else None
         self.images = images
+        if frozen_features and not cache:
+            raise DataError(
+                "data.frozen_features needs the frame cache (the features are built from it)",
+                "set data.cache=true or data.frozen_features=false",
+            )
+        self.frozen_features = frozen_features
+        self.features_name: str | None = None
         self.preparation = Preparation(
             self.root,
             self.labels_root,
@@ -194,8 +207,33 @@ class LMDriveDataModule(L.LightningDataModule):
             "root": str(self.root),
             "generator_hash": generator_hash(),
             "frame_cache": cache,
+            "frozen_features": self.features_name,
             "splits": splits,
         }
+
+    def use_frozen_features(self, name: str) -> None:
+        """Serve the training and validation splits the frozen-feature cache ``name``
+        (every route's shard must be up to date); evaluation keeps the images."""
+        for split in ("train", "val"):
+            ds = self.datasets.get(split)
+            if ds is None:
+                continue
+            folders = [cache_dir(r.path, self.cache_key, self.cache_root) for r in ds.routes]
+            bad = [
+                f"{r.info.name} ({status})"
+                for r, folder in zip(ds.routes, folders, strict=True)
+                if (status := features_status(r, folder, self.cache_key, name)) != "ok"
+            ]
+            if bad:
+                raise DataError(
+                    f"frozen features {name} are not built for {len(bad)} {split} routes: "
+                    f"{', '.join(bad[:5])}",
+                    "let python -m lit_modules.fit build them (data.frozen_features=true)",
+                    self.root,
+                )
+            ds.features = [route_features(folder, name) for folder in folders]
+            ds.images = False
+        self.features_name = name
 
     # --- splits and samples --------------------------------------------------------------
 

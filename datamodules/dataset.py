@@ -87,6 +87,7 @@ class SidecarDataset(Dataset):
         with_sidecar: bool = True,
         frames: list[RouteFrames] | None = None,
         images: bool = True,
+        features: list[RouteFrames] | None = None,
     ):
         self.routes = routes
         self.labels = labels
@@ -98,6 +99,9 @@ class SidecarDataset(Dataset):
         self.with_sidecar = with_sidecar
         self.frames = frames
         self.images = images
+        # The encoder's cached frozen-stage output per route (frozen-feature cache): batches
+        # then carry it in a ``frozen`` group, and black images.
+        self.features = features
 
     def __len__(self) -> int:
         return len(self.refs)
@@ -131,15 +135,25 @@ class SidecarDataset(Dataset):
             del s["inputs"]["images"]  # already in the batch tensor
         batch = collate(samples)
         batch["inputs"] = {"images": images, **batch["inputs"]}
+        if self.features is not None:
+            batch["frozen"] = {"features": self._features(indices)}
         if self.with_sidecar:
             items = [(self.labels[self.refs[i].route], self.refs[i].frame) for i in indices]
             batch = {**batch, "sidecar": sidecar_batch(items)}
             batch = {
                 k: batch[k]
-                for k in ("inputs", "targets", "sidecar", "teacher", "meta")
+                for k in ("inputs", "frozen", "targets", "sidecar", "teacher", "meta")
                 if k in batch
             }
         return batch
+
+    def _features(self, indices: list[int]) -> torch.Tensor:
+        """The frozen-stage output of every sample's history, ``[B, H, V, C, h', w']``."""
+        rows = []
+        for i in indices:
+            ref = self.refs[i]
+            rows.append(self.features[ref.route].frames[history_frames(ref.frame, self.history)])
+        return torch.from_numpy(np.stack(rows))
 
     def _decode_into(self, i: int, pixels: torch.Tensor, images: torch.Tensor) -> None:
         """Fill a sample's slot: copied from the frame cache when there is one; else decoded

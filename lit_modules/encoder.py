@@ -3,6 +3,9 @@ with view, time and 2-D position embeddings."""
 
 from __future__ import annotations
 
+import hashlib
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import timm
@@ -69,6 +72,39 @@ def frozen_modules(backbone: nn.Module, stages: int) -> list[nn.Module]:
     return out
 
 
+class StemSplit:
+    """A timm MobileNet/EfficientNet-family feature backbone (``conv_stem``, ``bn1``,
+    ``act1``, then the ``blocks`` stages) cut after its ``stages``-th feature stage: the
+    frozen part, a fixed function of the pixels, and the trainable rest. Their composition
+    is the backbone's own forward to its last stage."""
+
+    def __init__(self, backbone: nn.Module, stages: int):
+        boundary = backbone.feature_info.module_name(stages - 1)
+        self.backbone = backbone
+        self.first = 0 if boundary == "bn1" else int(boundary.split(".")[1]) + 1
+
+    @staticmethod
+    def supports(backbone: nn.Module, stages: int) -> bool:
+        if stages <= 0 or getattr(backbone, "feature_hooks", True) is not None:
+            return False
+        if not all(hasattr(backbone, a) for a in ("conv_stem", "bn1", "act1", "blocks")):
+            return False
+        boundary = backbone.feature_info.module_name(stages - 1)
+        return boundary == "bn1" or boundary.startswith("blocks.")
+
+    def frozen(self, x: torch.Tensor) -> torch.Tensor:
+        b = self.backbone
+        x = b.act1(b.bn1(b.conv_stem(x)))
+        for block in b.blocks[: self.first]:
+            x = block(x)
+        return x
+
+    def rest(self, x: torch.Tensor) -> torch.Tensor:
+        for block in self.backbone.blocks[self.first :]:
+            x = block(x)
+        return x
+
+
 class ImageEncoder(nn.Module):
     """Images ``[B, H, V, 3, h, w]`` uint8 to tokens ``[B, H*V*h'*w', d]``."""
 
@@ -104,10 +140,14 @@ class ImageEncoder(nn.Module):
         self.col_emb = nn.Parameter(torch.randn(fw, dim) * 0.02)
         self.views, self.history = cfg.views, cfg.history
         self.history_grad = cfg.history_grad
+        self.backbone_name, self.frozen_stages = cfg.backbone, cfg.frozen_stages
         self.frozen = frozen_modules(self.backbone, cfg.frozen_stages)
         for module in self.frozen:
             for p in module.parameters(recurse=False):
                 p.requires_grad_(False)
+        supported = StemSplit.supports(self.backbone, cfg.frozen_stages)
+        self.split = StemSplit(self.backbone, cfg.frozen_stages) if supported else None
+        self._precomputed: torch.Tensor | None = None
 
     def train(self, mode: bool = True) -> ImageEncoder:
         super().train(mode)
@@ -115,20 +155,67 @@ class ImageEncoder(nn.Module):
             module.eval()
         return self
 
-    def features(self, images: torch.Tensor) -> torch.Tensor:
-        """Projected feature maps ``[B*H*V, d, h', w']`` of images ``[B, H, V, 3, h, w]``."""
-        x = images.reshape(-1, *images.shape[3:])
+    def _pixels(self, images: torch.Tensor) -> torch.Tensor:
+        x = images.reshape(-1, *images.shape[-3:])
         x = (x.float() - self.mean) / self.std
-        return self.proj(self.backbone(x.contiguous(memory_format=torch.channels_last))[-1])
+        return x.contiguous(memory_format=torch.channels_last)
+
+    @torch.no_grad()
+    def frozen_features(self, images: torch.Tensor) -> torch.Tensor:
+        """The frozen stages' output ``[N, C, h', w']`` for images ``[..., 3, h, w]``: what
+        the frozen-feature cache stores per view (the frozen modules are always in eval)."""
+        if self.split is None:
+            raise ConfigError(
+                "frozen features need encoder.frozen_stages > 0 on a timm MobileNet or "
+                "EfficientNet-family backbone (conv_stem, bn1, blocks)"
+            )
+        return self.split.frozen(self._pixels(images))
+
+    def feature_set_name(self) -> str:
+        """The identity of the frozen stages (backbone, stages, a hash of every frozen
+        tensor): the name of the frozen-feature cache they produce."""
+        digest = hashlib.sha256()
+        for module in self.frozen:
+            for t in [*module.parameters(recurse=False), *module.buffers(recurse=False)]:
+                digest.update(t.detach().cpu().contiguous().numpy().tobytes())
+        return f"{self.backbone_name}_s{self.frozen_stages}_{digest.hexdigest()[:16]}"
+
+    @contextmanager
+    def precomputed(self, features: torch.Tensor) -> Iterator[None]:
+        """Within the block, the frozen stages' output is taken from ``features``
+        ``[B, H, V, C, h', w']`` (the frozen-feature cache) instead of computed from the
+        images: the same tokens, without the frozen stages' forward."""
+        self._precomputed = features
+        try:
+            yield
+        finally:
+            self._precomputed = None
+
+    def features(self, images: torch.Tensor, frozen: torch.Tensor | None = None) -> torch.Tensor:
+        """Projected feature maps ``[B*H*V, d, h', w']`` of images ``[B, H, V, 3, h, w]``,
+        or of their frozen stages' output ``frozen [B, H, V, C, h', w']``."""
+        if self.split is None:
+            return self.proj(self.backbone(self._pixels(images))[-1])
+        if frozen is None:
+            with torch.no_grad():
+                z = self.split.frozen(self._pixels(images))
+        else:
+            z = frozen.reshape(-1, *frozen.shape[3:]).contiguous(memory_format=torch.channels_last)
+        return self.proj(self.split.rest(z))
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         b, hist, v = images.shape[:3]
+        pre = self._precomputed
+        if pre is not None and pre.shape[:3] != images.shape[:3]:
+            raise ValueError(
+                f"precomputed features {tuple(pre.shape)} for images {tuple(images.shape)}"
+            )
         if self.history_grad or hist == 1 or not torch.is_grad_enabled():
-            f = self.features(images)
+            f = self.features(images, pre)
         else:
             with torch.no_grad():
-                older = self.features(images[:, :-1])
-            newest = self.features(images[:, -1:])
+                older = self.features(images[:, :-1], None if pre is None else pre[:, :-1])
+            newest = self.features(images[:, -1:], None if pre is None else pre[:, -1:])
             f = torch.cat(
                 [
                     older.view(b, hist - 1, v, *older.shape[1:]),

@@ -26,6 +26,7 @@ from datamodules.datamodule import LMDriveDataModule
 from datamodules.errors import command
 from lit_modules.callbacks import StepCheckpoint, SubsetValidation, TrainClock
 from lit_modules.config import ConfigError
+from lit_modules.frozen_features import build_frozen_features
 from lit_modules.models import looks_at_cameras
 from lit_modules.module import LadderModule
 
@@ -154,6 +155,13 @@ def main(args: list[str] | None = None) -> int:
             "python -m lit_modules.evaluate --config"
         )
     model.run_config = cli.parser.dump(cli.config, format="yaml", skip_none=False)
+    encoder = getattr(model.model, "encoder", None)
+    if dm.frozen_features and encoder is not None:
+        # The frozen stages' output, computed once per frame before training reads it.
+        dm.prepare_data()
+        dm.setup("fit")
+        print(f"frozen features: {build_frozen_features(dm, encoder)}")
+        dm.use_frozen_features(encoder.feature_set_name())
     root = Path(trainer.default_root_dir)
     last = root / "checkpoints" / "last.ckpt"
     ckpt = str(last) if cli.config["run"]["resume"] and last.exists() else None

@@ -112,7 +112,12 @@ class LadderModule(L.LightningModule):
         priv = (
             privileged_inputs(self.cfg, batch.get("sidecar", {})) if not self.cfg.deployable else {}
         )
-        return self.model.predict(batch["inputs"], **priv)
+        if "frozen" not in batch:
+            return self.model.predict(batch["inputs"], **priv)
+        # Training batches of the frozen-feature cache: the frozen stages' output, computed
+        # once per frame, stands in for their forward over the (black) images.
+        with self.model.encoder.precomputed(batch["frozen"]["features"]):
+            return self.model.predict(batch["inputs"], **priv)
 
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         out = self(batch)

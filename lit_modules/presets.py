@@ -148,6 +148,7 @@ PRESETS = {
             "sample_interval": 1,
             "eval_sample_interval": 1,
             "subset_val_size": 4096,
+            "frozen_features": False,
         },
         "trainer": {
             "max_steps": 50000,
@@ -198,6 +199,9 @@ PRESETS = {
             "sample_interval": 2,
             "eval_sample_interval": 10,
             "subset_val_size": 256,
+            # The frozen stages' output read from the frozen-feature cache (lit_modules/
+            # frozen_features.py) instead of recomputed at every step.
+            "frozen_features": True,
         },
         "trainer": {
             "max_steps": 1200,

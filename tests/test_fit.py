@@ -94,6 +94,14 @@ def test_fit_checkpoints_provenance_and_resume(dataset, tmp_path, capsys):
     assert conv.converged == (best_step <= 0.8 * 9)
 
 
+def _metrics_without_clock(run) -> list[dict]:
+    """Every metrics.csv row but the training clock (wall-clock seconds differ per run)."""
+    import csv
+
+    with (run / "metrics.csv").open() as f:
+        return [{k: v for k, v in r.items() if k != TrainClock.KEY} for r in csv.DictReader(f)]
+
+
 def _train_seconds(run) -> list[tuple[int, float]]:
     """(step, time/train_s) of every row of metrics.csv that has it (validations log at
     the step before the optimizer step that triggered them, as ``val/fde`` does)."""
@@ -246,8 +254,8 @@ def test_a_fit_killed_mid_epoch_resumes_exactly(dataset, tmp_path):
     # Same seed, same data: a second fit logs the same training and validation metrics.
     again = fit_cmd(tmp_path / "again")
     assert again.returncode == 0, again.stderr[-2000:]
-    logged = [(tmp_path / r / "metrics.csv").read_text() for r in ("whole", "again")]
-    assert logged[0] == logged[1] and "train/loss" in logged[0] and "val/fde" in logged[0]
+    logged = [_metrics_without_clock(tmp_path / r) for r in ("whole", "again")]
+    assert logged[0] == logged[1] and "train/loss" in logged[0][0] and "val/fde" in logged[0][0]
     kill_at = random.Random().randint(4, 11)
     killer = {"class_path": "tests.kill_probe.KillAtStep", "init_args": {"step": kill_at}}
     killed = fit_cmd(tmp_path / "killed", "--trainer.callbacks+", json.dumps(killer))

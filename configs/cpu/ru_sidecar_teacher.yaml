@@ -58,6 +58,7 @@ data:
   sample_interval: 2
   eval_sample_interval: 10
   subset_val_size: 256
+  frozen_features: true
   labels_dir: null
   build_labels: true
   label_workers: 2

@@ -58,6 +58,7 @@ data:
   sample_interval: 1
   eval_sample_interval: 1
   subset_val_size: 4096
+  frozen_features: false
   labels_dir: null
   build_labels: true
   label_workers: 2

@@ -143,15 +143,16 @@ class RouteFrames:
     """A route's shard, memory-mapped on first use in each process (a memmap would be
     copied, not shared, if it were pickled into loader workers)."""
 
-    def __init__(self, folder: Path):
+    def __init__(self, folder: Path, array: str = FRAMES):
         self.folder = Path(folder)
+        self.array = array
         self.frame_ok = np.load(self.folder / FRAME_OK)
         self._frames: np.ndarray | None = None
 
     @property
     def frames(self) -> np.ndarray:
         if self._frames is None:
-            self._frames = np.load(self.folder / FRAMES, mmap_mode="r")
+            self._frames = np.load(self.folder / self.array, mmap_mode="r")
         return self._frames
 
     def __getstate__(self) -> dict:
