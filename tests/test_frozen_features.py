@@ -71,8 +71,10 @@ def test_cached_frozen_features_give_the_same_loss_and_gradients(dataset):
     plain = next(iter(dm.train_dataloader()))
     module = _module()
     summary = build_frozen_features(dm, module.model.encoder)
-    assert summary["built"] == summary["routes"] == len(dm.datasets["train"].routes) + len(
-        dm.datasets["val"].routes
+    assert (
+        summary["built"]
+        == summary["routes"]
+        == len(dm.datasets["train"].routes) + len(dm.datasets["val"].routes)
     )
     dm.use_frozen_features(summary["name"])
     cached = next(iter(dm.train_dataloader()))
