@@ -59,7 +59,7 @@ def build_route_features(
     with atomic_directory(features_dir(frames_dir, name)) as tmp:
         out = None
         for start in range(0, n, chunk):
-            f = compute(np.asarray(pixels[start : start + chunk]))
+            f = compute(np.array(pixels[start : start + chunk]))  # a writable copy
             if out is None:
                 out = np.lib.format.open_memmap(
                     tmp / FEATURES, mode="w+", dtype=np.float32, shape=(n, *f.shape[1:])
