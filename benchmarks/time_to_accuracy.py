@@ -11,7 +11,7 @@ whole ``--max-steps`` (so the runs also compare at equal steps) unless ``--stop-
 
 * ``today``: the step and recipe the published ladder ran (``results/mini-cpu``): the
   ``cpu`` preset's MobileNetV3 from scratch, the gradient through every history frame,
-  the per-parameter AdamW loop, scaled sidecar terms;
+  the per-parameter AdamW loop, scaled sidecar terms, images decoded at every step;
 * ``preset``: the ``cpu`` preset as it stands;
 * ``preset-scratch``: the preset's step with its encoder from scratch (no pretrained
   weights, no frozen stages).
@@ -47,6 +47,8 @@ RECIPES = {
         "0",
         "--model.fused_adamw",
         "false",
+        "--data.frozen_features",
+        "false",
     ],
     "preset": [],
     "preset-scratch": [
@@ -54,6 +56,8 @@ RECIPES = {
         "null",
         "--model.config.encoder.frozen_stages",
         "0",
+        "--data.frozen_features",
+        "false",
     ],
 }
 

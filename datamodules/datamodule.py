@@ -175,13 +175,13 @@ class LMDriveDataModule(L.LightningDataModule):
     def from_run_config(cls, run_config: str | dict | None, **overrides) -> LMDriveDataModule:
         """The DataModule a run trained on, from its stored config (the ``data`` section),
         with ``overrides`` that are not ``None``. It never simulates new routes and carries
-        no teacher targets (the teacher is only for training)."""
+        no teacher targets and no frozen features (both are only for training)."""
         import yaml
 
         cfg = yaml.safe_load(run_config) if isinstance(run_config, str) else (run_config or {})
         data = dict(cfg.get("data") or {})
         data.update({k: v for k, v in overrides.items() if v is not None})
-        data.update(teacher="none", teacher_file=None, generate_preset=None)
+        data.update(teacher="none", teacher_file=None, generate_preset=None, frozen_features=False)
         return cls(**data)
 
     def prepare_data(self) -> None:

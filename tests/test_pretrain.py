@@ -36,7 +36,7 @@ from datamodules.sim.overlap import (
 from datamodules.sim.presets import get_preset
 from lit_modules.config import EncoderConfig
 from lit_modules.encoder import ImageEncoder
-from lit_modules.pretrain import encoder_backbone, main
+from lit_modules.pretrain import DEFAULT_BACKBONE, encoder_backbone, main
 from lit_modules.pretrain_data import (
     build_dense_set,
     check_disjoint,
@@ -45,7 +45,7 @@ from lit_modules.pretrain_data import (
     provenance_path,
 )
 
-BACKBONE = "mobilenetv3_small_050"
+BACKBONE = DEFAULT_BACKBONE  # what pretrain writes unless told otherwise
 
 
 def _routes(root: Path) -> list[Path]:
