@@ -83,14 +83,16 @@ def scenario_table(drives: dict) -> list[dict]:
 
 
 def _spearman(a: np.ndarray, b: np.ndarray) -> float | None:
+    """Spearman's rho with tied values sharing their average rank (driving scores tie
+    at 0 and 100 all the time); ``None`` below three routes or for a constant side."""
+    import torch
+    from torchmetrics.functional import spearman_corrcoef
+
     ok = np.isfinite(a) & np.isfinite(b)
-    if ok.sum() < 3:
+    if ok.sum() < 3 or np.ptp(a[ok]) == 0 or np.ptp(b[ok]) == 0:
         return None
-    ra = np.argsort(np.argsort(a[ok])).astype(float)
-    rb = np.argsort(np.argsort(b[ok])).astype(float)
-    if ra.std() == 0 or rb.std() == 0:
-        return None
-    return float(np.corrcoef(ra, rb)[0, 1])
+    ta, tb = (torch.as_tensor(x[ok], dtype=torch.float64) for x in (a, b))
+    return float(spearman_corrcoef(ta, tb))
 
 
 def closed_loop_table(drives: dict) -> list[dict]:

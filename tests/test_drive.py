@@ -284,6 +284,20 @@ def test_closed_loop_analysis_by_hand(tmp_path):
     assert rho == {"ru_sidecar": None}  # under three routes: no correlation
 
 
+def test_fde_score_correlation_ranks_tied_scores_alike_in_any_order():
+    """Driving scores tie at 0 and 100: tied routes share their average rank, so the
+    correlation cannot depend on the order the routes come in."""
+    from reports.closed_loop import _spearman
+
+    fde = np.array([1.0, 2.0, 3.0, 4.0])
+    score = np.array([0.0, 0.0, 100.0, 100.0])
+    # Ranks 1..4 against 1.5, 1.5, 3.5, 3.5: covariance 4, norms sqrt(5) and 2.
+    assert _spearman(fde, score) == pytest.approx(2 / 5**0.5)
+    assert _spearman(fde[::-1].copy(), score[::-1].copy()) == pytest.approx(2 / 5**0.5)
+    assert _spearman(fde, np.array([100.0, 0.0, 100.0, 0.0])) == pytest.approx(-1 / 5**0.5)
+    assert _spearman(fde, np.full(4, 100.0)) is None  # every drive scored alike
+
+
 def _write_log(route: Path, frames: list[tuple[dict, dict]]) -> None:
     for folder in ("measurements", "sim_state"):
         (route / folder).mkdir(parents=True)
