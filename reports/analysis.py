@@ -39,9 +39,23 @@ from reports.closed_loop import (
     paired_scores,
     scenario_table,
 )
+from reports.variance_components import (
+    minimum_detectable_effect,
+    seeds_needed,
+    two_level_bootstrap_ci,
+    variance_components,
+)
 
 BOOTSTRAP_RESAMPLES = 10_000
 BOOTSTRAP_SEED = 0
+SEED_AWARE_KEYS = (
+    "ci_seed_route_low",
+    "ci_seed_route_high",
+    "variance",
+    "mde_80",
+    "mde_80_rel",
+    "seeds_for_10pct",
+)
 SLICES = ("all", "1-3 valid actors", ">=4 valid actors", "VRU present", "high relevance present")
 COLUMNS = [
     "sample_id",
@@ -238,17 +252,17 @@ def bootstrap_ci(
 
 
 def paired(sets, config: str, baseline: str, seeds: list[int], route_idx, n_routes) -> dict:
-    """Route-level ΔFDE = FDE_base(route) - FDE_config(route), per seed, averaged over seeds."""
-    deltas = [
-        route_means(sets[(baseline, s)].fde, route_idx, n_routes)
-        - route_means(sets[(config, s)].fde, route_idx, n_routes)
-        for s in seeds
-    ]
-    d = np.mean(deltas, axis=0)
-    d = d[np.isfinite(d)]
+    """Route-level ΔFDE = FDE_base(route) - FDE_config(route), per seed, averaged over seeds
+    (the route bootstrap), beside the seed-aware figures of the seed × route matrix: the
+    two-level bootstrap, the variance components and the design's power."""
+    base = np.array([route_means(sets[(baseline, s)].fde, route_idx, n_routes) for s in seeds])
+    conf = np.array([route_means(sets[(config, s)].fde, route_idx, n_routes) for s in seeds])
+    keep = np.isfinite(base - conf).all(axis=0)
+    grid = (base - conf)[:, keep]
+    d = grid.mean(axis=0)
     lo, hi = bootstrap_ci(d)
     wins = int((d > 0).sum())
-    return {
+    out = {
         "config": config,
         "baseline": baseline,
         "mean_delta": float(d.mean()),
@@ -258,6 +272,26 @@ def paired(sets, config: str, baseline: str, seeds: list[int], route_idx, n_rout
         "wins": wins,
         "routes": len(d),
         "win_rate": wins / len(d) if len(d) else None,
+    }
+    return out | seed_aware(grid, float(base[:, keep].mean()))
+
+
+def seed_aware(grid: np.ndarray, baseline_fde: float) -> dict:
+    """The two-level (seed and route) bootstrap interval, the variance components, and the
+    smallest FDE reduction this design detects at 80 % power (metres and as a fraction of
+    the baseline's FDE), with the seeds a 10 % reduction would need."""
+    if grid.shape[1] < 2:  # no spread between routes to estimate
+        return dict.fromkeys(SEED_AWARE_KEYS)
+    slo, shi = two_level_bootstrap_ci(grid, BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED)
+    comp = variance_components(grid)
+    mde = minimum_detectable_effect(comp.standard_error())
+    return {
+        "ci_seed_route_low": slo,
+        "ci_seed_route_high": shi,
+        "variance": comp.to_dict(),
+        "mde_80": mde,
+        "mde_80_rel": mde / baseline_fde,
+        "seeds_for_10pct": seeds_needed(0.10 * baseline_fde, comp),
     }
 
 

@@ -69,9 +69,10 @@ def main_table(results: dict, folder: Path | None = None) -> str:
 
 def paired_table(results: dict) -> str:
     lines = [
-        "| configuration | against | mean ΔFDE (m) | median | 95 % CI | wins / routes "
+        "| configuration | against | mean ΔFDE (m) | median | 95 % CI, routes "
+        "| 95 % CI, seeds × routes | detectable at 80 % power | wins / routes "
         "| paper mean ΔFDE | paper CI | paper wins |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     rows = [*results["route_paired"], *results["route_paired_vs_control"]]
     for r in rows:
@@ -79,12 +80,33 @@ def paired_table(results: dict) -> str:
         name = ALL[r["config"]].name if r["config"] in ALL else r["config"]
         lines.append(
             f"| {name} | `{r['baseline']}` | {r['mean_delta']:+.3f} | {r['median_delta']:+.3f} "
-            f"| [{r['ci_low']:+.3f}, {r['ci_high']:+.3f}] | {r['wins']}/{r['routes']} "
+            f"| [{r['ci_low']:+.3f}, {r['ci_high']:+.3f}] | {_seed_route_ci(r)} | {_power(r)} "
+            f"| {r['wins']}/{r['routes']} "
             f"| {_num(p.mean if p else None, '{:+.3f}')} "
             f"| {f'[{p.ci_low:+.3f}, {p.ci_high:+.3f}]' if p else DASH} "
             f"| {f'{p.wins}/{PAPER_TEST_ROUTES}' if p else DASH} |"
         )
     return "\n".join(lines)
+
+
+def _seed_route_ci(r: dict) -> str:
+    lo, hi = r.get("ci_seed_route_low"), r.get("ci_seed_route_high")
+    return DASH if lo is None else f"[{lo:+.3f}, {hi:+.3f}]"
+
+
+def _power(r: dict) -> str:
+    """The smallest FDE reduction the design detects, and the seeds a 10 % one needs."""
+    mde = r.get("mde_80")
+    if mde is None:
+        return DASH
+    seeds = r.get("seeds_for_10pct")
+    if seeds is not None:
+        need = f"10 %: {seeds} seed{'s' if seeds > 1 else ''}"
+    elif r["variance"]["seed_sd"] is None:
+        need = "one seed: no seed variance"
+    else:
+        need = "10 %: not on these routes"
+    return f"{mde:.3f} m ({100 * r['mde_80_rel']:.1f} %; {need})"
 
 
 def vs_control(results: dict) -> str:
