@@ -1,5 +1,6 @@
 """``python -m app --checkpoint A.ckpt [--checkpoint B.ckpt | --checkpoint LADDER_DIR] [--reports DIR]
-[--host 127.0.0.1] [--port 8000] [--max-batch 8] [--max-wait-ms 5] [--torch-threads 1]``."""
+[--host 127.0.0.1] [--port 8000] [--max-batch 8] [--max-wait-ms 5] [--torch-threads 1]
+[--max-body-mb 32] [--max-pixels 8294400]``."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from app.inputs import DEFAULT_MAX_PIXELS
 from datamodules.errors import command
 
 
@@ -29,6 +31,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--port", type=int, default=8000)
     p.add_argument("--max-body-mb", type=float, default=32.0, help="larger request bodies get 413")
     p.add_argument(
+        "--max-pixels",
+        type=int,
+        default=DEFAULT_MAX_PIXELS,
+        help="per image, read from its header before decoding; larger images get 422 "
+        f"(default {DEFAULT_MAX_PIXELS:,}: 3840x2160)",
+    )
+    p.add_argument(
         "--torch-threads", type=int, default=1, help="intra-op threads of each model's worker"
     )
     p.add_argument("--max-batch", type=int, default=8, help="requests per batched forward")
@@ -49,6 +58,7 @@ def main(argv: list[str] | None = None) -> int:
         args.reports,
         int(args.max_body_mb * 1024 * 1024),
         Batching(args.max_batch, args.max_wait_ms, args.torch_threads),
+        args.max_pixels,
     )
     uvicorn.run(app, host=args.host, port=args.port, log_level="info")
     return 0

@@ -9,6 +9,7 @@ import math
 from dataclasses import dataclass
 
 from fastapi import HTTPException, Request
+from fastapi.concurrency import run_in_threadpool
 from pydantic import ValidationError
 
 from app.schemas import PredictRequest
@@ -17,6 +18,15 @@ from datamodules.samples import decode_image
 
 EGO_FIELDS = ("speed", "accel", "yaw_rate")
 FORM_FIELDS = (*EGO_FIELDS, "command", "target_x", "target_y")
+# What the documentation promises and the decoder accepts (PIL format names).
+IMAGE_FORMATS = ("JPEG", "PNG")
+# Per image, checked from its header before decoding: 3840 x 2160, a 4K frame. A larger
+# one is refused, not shrunk: a 160 KB PNG can claim 13000 x 13000 pixels (500 MB decoded).
+DEFAULT_MAX_PIXELS = 3840 * 2160
+
+
+class BodyTooLarge(Exception):
+    """Raised by the size-limit middleware's ``receive``: answered 413 wherever it is read."""
 
 
 @dataclass(frozen=True)
@@ -62,31 +72,47 @@ async def read_inputs(request: Request) -> RawInputs:
     if kind.startswith("multipart/form-data"):
         return await _multipart(request)
     if kind.startswith("application/json"):
-        return _json(await request.body())
+        # Parsing and base64 of a body of megabytes would hold the event loop.
+        return await run_in_threadpool(_json, await request.body())
     raise HTTPException(status_code=415, detail="send application/json or multipart/form-data")
 
 
 async def _multipart(request: Request) -> RawInputs:
     try:
         form = await request.form(max_files=64, max_fields=64)
+    except BodyTooLarge:
+        raise
     except Exception as exc:  # malformed multipart bodies raise parser-specific errors
         raise unprocessable(
             "body", f"malformed multipart body ({exc.__class__.__name__})"
         ) from None
-    parts: dict[str, list[tuple[int, bytes]]] = {}
+    parts: dict[str, dict[int, bytes]] = {}
     for key, value in form.multi_items():
-        if hasattr(value, "read"):
-            view, _, h = key.rpartition("_")
-            if not view or not h.isdigit():
-                raise unprocessable(key, "image parts are named <view>_<h>, e.g. front_0")
-            parts.setdefault(view, []).append((int(h), await value.read()))
+        if not hasattr(value, "read"):
+            if key not in FORM_FIELDS:
+                raise unprocessable(key, f"unknown field; the form fields are {list(FORM_FIELDS)}")
+            if len(form.getlist(key)) > 1:
+                raise unprocessable(key, "sent more than once")
+            continue
+        view, _, h = key.rpartition("_")
+        if not view or not h.isdigit() or h != str(int(h)):
+            raise unprocessable(key, "image parts are named <view>_<frame>, e.g. front_0")
+        if int(h) in parts.setdefault(view, {}):
+            raise unprocessable(key, "sent more than once")
+        parts[view][int(h)] = await value.read()
+    for view, frames in parts.items():
+        if sorted(frames) != list(range(len(frames))):
+            raise unprocessable(
+                f"{view}_*",
+                f"frames are numbered 0..{len(frames) - 1} (oldest first), got {sorted(frames)}",
+            )
     for name in FORM_FIELDS:
         if name not in form:
             raise unprocessable(name, "field required")
         if hasattr(form[name], "read"):
             raise unprocessable(name, "expected a form field, got a file")
     return RawInputs(
-        {v: [b for _, b in sorted(p)] for v, p in parts.items()},
+        {v: [frames[h] for h in range(len(frames))] for v, frames in parts.items()},
         [_finite(form[f], f) for f in EGO_FIELDS],
         _command(form["command"]),
         [_finite(form["target_x"], "target_x"), _finite(form["target_y"], "target_y")],
@@ -109,8 +135,11 @@ def _json(body: bytes) -> RawInputs:
     return RawInputs(blobs, ego, req.command, list(req.target_point))
 
 
-def decode_frames(raw: RawInputs, views: tuple[str, ...], history: int) -> list[list]:
-    """The images ``[history][view]`` a model's contract asks for, decoded (PIL)."""
+def decode_frames(
+    raw: RawInputs, views: tuple[str, ...], history: int, max_pixels: int = DEFAULT_MAX_PIXELS
+) -> list[list]:
+    """The images ``[history][view]`` a model's contract asks for, decoded (PIL): JPEG or
+    PNG only, each at most ``max_pixels``."""
     missing = [v for v in views if v not in raw.blobs]
     extra = [v for v in raw.blobs if v not in views]
     if missing or extra:
@@ -123,6 +152,9 @@ def decode_frames(raw: RawInputs, views: tuple[str, ...], history: int) -> list[
                 f"images.{v}", f"expected {history} images (oldest first), got {len(raw.blobs[v])}"
             )
     return [
-        [decode_image(raw.blobs[v][h], field=f"images.{v}[{h}]") for v in views]
+        [
+            decode_image(raw.blobs[v][h], f"images.{v}[{h}]", max_pixels, IMAGE_FORMATS)
+            for v in views
+        ]
         for h in range(history)
     ]

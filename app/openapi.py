@@ -53,7 +53,8 @@ def multipart_schema(views: tuple[str, ...], history: int) -> dict:
         f"{v}_{h}": {
             "type": "string",
             "format": "binary",
-            "description": f"{v} view, history frame {h} (0 = oldest): JPEG or PNG of any size",
+            "description": f"{v} view, history frame {h} (0 = oldest): JPEG or PNG, any "
+            "size up to the server's --max-pixels (default 3840x2160)",
         }
         for v in views
         for h in range(history)

@@ -22,7 +22,7 @@ class PredictRequest(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     images: dict[str, list[str]] = Field(
-        description="view name -> base64 JPEG or PNG images of any size, oldest first"
+        description="view name -> base64 JPEG or PNG images, oldest first, each up to the server's --max-pixels (default 3840x2160)"
     )
     ego: Ego
     command: Annotated[

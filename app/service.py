@@ -24,7 +24,7 @@ from fastapi.responses import FileResponse, JSONResponse, RedirectResponse
 from fastapi.staticfiles import StaticFiles
 
 from app.inference import Batching, BatchWorker, Predictor
-from app.inputs import RawInputs, decode_frames, read_inputs
+from app.inputs import DEFAULT_MAX_PIXELS, BodyTooLarge, RawInputs, decode_frames, read_inputs
 from app.openapi import document
 from app.samples import TestSampleSource
 from app.schemas import (
@@ -63,17 +63,13 @@ class SizeLimit:
             if message["type"] == "http.request":
                 seen += len(message.get("body", b""))
                 if seen > self.limit:
-                    raise _BodyTooLarge
+                    raise BodyTooLarge
             return message
 
         try:
             return await self.app(scope, limited, send)
-        except _BodyTooLarge:
+        except BodyTooLarge:
             return await _too_large(send, self.limit)
-
-
-class _BodyTooLarge(Exception):
-    pass
 
 
 async def _too_large(send, limit: int) -> None:
@@ -107,7 +103,10 @@ def checkpoints_in(paths: list[Path | str]) -> list[Path]:
 class Models:
     """The served predictors, each with its inference worker, by config id."""
 
-    def __init__(self, checkpoints: list[Path], batching: Batching):
+    def __init__(
+        self, checkpoints: list[Path], batching: Batching, max_pixels: int = DEFAULT_MAX_PIXELS
+    ):
+        self.max_pixels = max_pixels
         self.workers: dict[str, BatchWorker] = {}
         for ckpt in checkpoints:
             predictor = Predictor(ckpt)
@@ -133,7 +132,10 @@ class Models:
         try:
             inputs = await run_in_threadpool(
                 lambda: p.build(
-                    decode_frames(raw, p.views, p.history), raw.ego, raw.command, raw.target_point
+                    decode_frames(raw, p.views, p.history, self.max_pixels),
+                    raw.ego,
+                    raw.command,
+                    raw.target_point,
                 )
             )
         except BaseException:
@@ -151,9 +153,10 @@ def create_app(
     reports: Path | str | None = None,
     max_body_bytes: int = DEFAULT_MAX_BODY,
     batching: Batching = Batching(),  # noqa: B008 - frozen dataclass default
+    max_pixels: int = DEFAULT_MAX_PIXELS,
 ) -> FastAPI:
     paths = checkpoints if isinstance(checkpoints, list | tuple) else [checkpoints]
-    models = Models(checkpoints_in(list(paths)), batching)
+    models = Models(checkpoints_in(list(paths)), batching, max_pixels)
     samples = TestSampleSource(models)
     app = FastAPI(
         title="RU-sidecar",

@@ -102,18 +102,43 @@ def resize_view(view: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
     return out[0].round_().clamp_(0, 255).to(torch.uint8)
 
 
-def decode_image(source: bytes | Path | str, field: str = "image") -> Image.Image:
-    """Decode an image file or bytes, naming the field or path when it cannot be."""
+def decode_image(
+    source: bytes | Path | str,
+    field: str = "image",
+    max_pixels: int | None = None,
+    formats: tuple[str, ...] | None = None,
+) -> Image.Image:
+    """Decode an image file or bytes, naming the field or path when it cannot be.
+    ``formats`` (PIL names) and ``max_pixels`` are checked from the header, before any
+    pixel is decoded: a small file may claim a huge image."""
     try:
         if isinstance(source, bytes | bytearray):
-            im = Image.open(io.BytesIO(source))
+            im = Image.open(io.BytesIO(source), formats=formats)
         else:
-            im = Image.open(source)
+            im = Image.open(source, formats=formats)
+        w, h = im.size
+        if max_pixels is not None and w * h > max_pixels:
+            raise InputError(
+                field,
+                f"{w}x{h} = {w * h:,} pixels is over the {max_pixels:,}-pixel limit: send a "
+                "smaller image (the model resizes it to its input anyway) or raise --max-pixels",
+            )
         im.load()
         return im if im.mode == "RGB" else im.convert("RGB")
+    except InputError:
+        raise
     except FileNotFoundError:
         raise DataError(
             "image file is missing",
+            "restore it or rebuild the labels so the frame is skipped",
+            source,
+        ) from None
+    except Image.UnidentifiedImageError:
+        if isinstance(source, bytes | bytearray):
+            names = " or ".join(formats) if formats else "an image format PIL reads"
+            raise InputError(field, f"not a {names} image") from None
+        raise DataError(
+            "not an image PIL can read",
             "restore it or rebuild the labels so the frame is skipped",
             source,
         ) from None

@@ -201,6 +201,83 @@ def test_input_errors_are_422_naming_the_field(client):
     )
 
 
+def _claimed_png(width: int, height: int) -> bytes:
+    """A PNG whose header claims ``width x height`` pixels with no pixel data: decoding it
+    would fail, so a refusal naming the pixel limit shows it was never decoded."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        body = kind + data
+        return struct.pack(">I", len(data)) + body + struct.pack(">I", zlib.crc32(body))
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", ihdr)
+        + chunk(b"IDAT", zlib.compress(b""))
+        + chunk(b"IEND", b"")
+    )
+
+
+def _encoded(fmt: str) -> bytes:
+    buf = io.BytesIO()
+    Image.new("RGB", (32, 24), (90, 120, 150)).save(buf, format=fmt)
+    return buf.getvalue()
+
+
+def test_hostile_images_are_refused_before_decoding(served):
+    ckpt, _, _ = served
+    client = TestClient(create_app(ckpt, max_pixels=100_000))
+    p = _payload()
+    p["images"]["left"][1] = base64.b64encode(_claimed_png(13000, 13000)).decode()
+    _error(client.post("/predict", json=p), 422, "pixel limit")
+    assert "images.left[1]" in client.post("/predict", json=p).text
+    files, data = _multipart()
+    files[0] = ("front_0", ("bomb.png", _claimed_png(13000, 13000), "image/png"))
+    _error(client.post("/predict", files=files, data=data), 422, "pixel limit")
+    p = _payload(sizes={"front": (400, 300)})  # 120,000 pixels, a real JPEG
+    _error(client.post("/predict", json=p), 422, "120,000 pixels")
+    p = _payload()
+    p["images"]["rear"][0] = base64.b64encode(_encoded("PNG")).decode()
+    assert client.post("/predict", json=p).status_code == 200
+    for fmt in ("GIF", "BMP", "TIFF", "WEBP", "PPM", "ICO"):
+        p["images"]["rear"][0] = base64.b64encode(_encoded(fmt)).decode()
+        _error(client.post("/predict", json=p), 422, "not a JPEG or PNG image")
+
+
+def test_multipart_field_names_are_exact(client):
+    ok_files, ok_data = _multipart()
+    assert client.post("/predict", files=ok_files, data=ok_data).status_code == 200
+    renamed = {"front_1": "front_9", "left_1": "left_01"}
+    files = [(renamed.get(k, k), f) for k, f in ok_files]
+    resp = client.post("/predict", files=files, data=ok_data)
+    _error(resp, 422, "front_9" if "front_9" in resp.text else "left_01")
+    files = [(("front_00" if k == "front_0" else k), f) for k, f in ok_files]
+    _error(client.post("/predict", files=files, data=ok_data), 422, "front_00")
+    _error(client.post("/predict", files=[*ok_files, ok_files[0]], data=ok_data), 422, "once")
+    _error(client.post("/predict", files=ok_files, data={**ok_data, "mode": "x"}), 422, "mode")
+    extra = [*ok_files, ("front_2", ok_files[0][1])]  # a third frame of a 2-frame model
+    _error(client.post("/predict", files=extra, data=ok_data), 422, "images.front")
+
+
+def test_a_chunked_multipart_body_over_the_limit_gets_413(served):
+    ckpt, _, _ = served
+    small = TestClient(create_app(ckpt, max_body_bytes=20_000))
+    boundary = "xxBOUNDARYxx"
+    head = (
+        f'--{boundary}\r\nContent-Disposition: form-data; name="front_0"; '
+        'filename="a.jpg"\r\nContent-Type: image/jpeg\r\n\r\n'
+    ).encode()
+    chunks = [head, *(b"x" * 10_000 for _ in range(5)), f"\r\n--{boundary}--\r\n".encode()]
+    resp = small.post(
+        "/predict",
+        content=iter(chunks),
+        headers={"content-type": f"multipart/form-data; boundary={boundary}"},
+    )
+    _error(resp, 413, "byte limit")
+
+
 def test_body_limit_token_and_paths(served, monkeypatch):
     ckpt, reports, out = served
     small = TestClient(create_app(ckpt, reports, max_body_bytes=20_000))
