@@ -12,6 +12,7 @@ model's forward in its own worker thread (micro-batched), so the event loop stay
 from __future__ import annotations
 
 import asyncio
+import hmac
 import json
 import os
 from pathlib import Path
@@ -174,17 +175,34 @@ def create_app(
     if reports is not None:
         _dashboard(app, Path(reports))
     app.add_middleware(SizeLimit, limit=max_body_bytes)
+    app.add_middleware(TokenGuard)  # outermost: no body is read for an unauthorised request
     return app
 
 
-def _authorize(request: Request) -> None:
-    token = os.environ.get(TOKEN_ENV)
-    if token and request.headers.get("authorization") != f"Bearer {token}":
-        raise HTTPException(
+OPEN_PATHS = ("/healthz",)  # liveness probes carry no credentials
+
+
+class TokenGuard:
+    """ASGI middleware: with ``RU_SIDECAR_API_TOKEN`` set, every path but ``/healthz``
+    (documents, samples, reports and static files included) needs ``Authorization:
+    Bearer <token>``, compared in constant time."""
+
+    def __init__(self, app):
+        self.app = app
+
+    async def __call__(self, scope, receive, send):
+        token = os.environ.get(TOKEN_ENV)
+        if scope["type"] != "http" or not token or scope["path"] in OPEN_PATHS:
+            return await self.app(scope, receive, send)
+        sent = dict(scope.get("headers") or []).get(b"authorization", b"")
+        if hmac.compare_digest(sent, f"Bearer {token}".encode()):
+            return await self.app(scope, receive, send)
+        response = JSONResponse(
+            {"detail": "missing or wrong bearer token"},
             status_code=401,
-            detail="missing or wrong bearer token",
             headers={"WWW-Authenticate": "Bearer"},
         )
+        return await response(scope, receive, send)
 
 
 def _inference_routes(app: FastAPI, models: Models) -> None:
@@ -213,7 +231,6 @@ def _inference_routes(app: FastAPI, models: Models) -> None:
             None, description="config id of a served model (default: the first)"
         ),
     ) -> dict:
-        _authorize(request)
         worker = models.get(model)
         return await models.answer(worker, await read_inputs(request))
 
@@ -224,7 +241,6 @@ def _inference_routes(app: FastAPI, models: Models) -> None:
             None, alias="models", description="comma-separated config ids (default: every model)"
         ),
     ) -> dict:
-        _authorize(request)
         names = [n for n in (models_ or "").split(",") if n] or list(models.workers)
         workers = [models.get(n) for n in names]
         raw = await read_inputs(request)

@@ -127,7 +127,7 @@ def _rows_before_resume(root: Path, resume: bool) -> list[dict]:
     last, logged = root / "checkpoints" / "last.ckpt", root / "metrics.csv"
     if not (resume and last.exists() and logged.exists()):
         return []
-    step = torch.load(last, map_location="cpu", weights_only=False, mmap=True)["global_step"]
+    step = torch.load(last, map_location="cpu", weights_only=True, mmap=True)["global_step"]
     with logged.open(newline="") as f:
         rows = list(csv.DictReader(f))
     return [{k: v for k, v in r.items() if v != ""} for r in rows if int(r["step"]) < step]

@@ -305,14 +305,21 @@ def test_body_limit_token_and_paths(served, monkeypatch):
         == 200
     )
     assert guarded.get("/healthz").status_code == 200
+    # Every other path needs the token too: documents, samples, models, reports, assets.
+    for path in ("/models", "/samples", "/openapi.json", "/docs", "/reports/", "/compare-ui"):
+        resp = guarded.get(path)
+        assert resp.status_code == 401 and "bearer" in resp.text, path
+        assert guarded.get(path, headers={"Authorization": "Bearer s3cre"}).status_code == 401
+    auth = {"Authorization": "Bearer s3cret"}
+    assert guarded.get("/models", headers=auth).status_code == 200
     for path in (
         "/reports/../../../etc/passwd",
         "/reports/%2e%2e/%2e%2e/etc/passwd",
         "/reports/..%2f..%2fetc/passwd",
         "/reports/nope.html",
     ):
-        assert guarded.get(path).status_code == 404, path
-    assert guarded.get("/reports/").status_code == 200
+        assert guarded.get(path, headers=auth).status_code == 404, path
+    assert guarded.get("/reports/", headers=auth).status_code == 200
     with pytest.raises(ConfigError, match="not deployable"):
         create_app(out / "runs" / "sim_state" / "seed0" / "checkpoints" / "best.ckpt")
 
