@@ -47,6 +47,14 @@ def main(argv: list[str] | None = None) -> int:
         default=5.0,
         help="how long a forward waits for requests still being decoded",
     )
+    p.add_argument(
+        "--cors-origin",
+        action="append",
+        default=[],
+        metavar="URL",
+        help="a browser origin allowed to call the API cross-site (repeatable; default none: "
+        "cross-origin requests get 403)",
+    )
     args = p.parse_args(argv)
     import uvicorn
 
@@ -59,6 +67,7 @@ def main(argv: list[str] | None = None) -> int:
         int(args.max_body_mb * 1024 * 1024),
         Batching(args.max_batch, args.max_wait_ms, args.torch_threads),
         args.max_pixels,
+        tuple(args.cors_origin),
     )
     uvicorn.run(app, host=args.host, port=args.port, log_level="info")
     return 0

@@ -16,10 +16,12 @@ import hmac
 import json
 import os
 from pathlib import Path
+from urllib.parse import urlsplit
 
 import swagger_ui_bundle
 from fastapi import FastAPI, HTTPException, Query, Request
 from fastapi.concurrency import run_in_threadpool
+from fastapi.middleware.cors import CORSMiddleware
 from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import FileResponse, JSONResponse, RedirectResponse
 from fastapi.staticfiles import StaticFiles
@@ -155,6 +157,7 @@ def create_app(
     max_body_bytes: int = DEFAULT_MAX_BODY,
     batching: Batching = Batching(),  # noqa: B008 - frozen dataclass default
     max_pixels: int = DEFAULT_MAX_PIXELS,
+    cors_origins: tuple[str, ...] = (),
 ) -> FastAPI:
     paths = checkpoints if isinstance(checkpoints, list | tuple) else [checkpoints]
     models = Models(checkpoints_in(list(paths)), batching, max_pixels)
@@ -175,11 +178,43 @@ def create_app(
     if reports is not None:
         _dashboard(app, Path(reports))
     app.add_middleware(SizeLimit, limit=max_body_bytes)
-    app.add_middleware(TokenGuard)  # outermost: no body is read for an unauthorised request
+    app.add_middleware(TokenGuard)  # no body is read for an unauthorised request
+    app.add_middleware(OriginGuard, allowed=tuple(cors_origins))
+    if cors_origins:  # off by default: browsers then read nothing cross-origin
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=list(cors_origins),
+            allow_methods=["GET", "POST"],
+            allow_headers=["Authorization", "Content-Type"],
+        )
     return app
 
 
 OPEN_PATHS = ("/healthz",)  # liveness probes carry no credentials
+
+
+class OriginGuard:
+    """ASGI middleware against cross-site requests: a browser sends a form POST to any
+    site without asking (no CORS preflight), so a request whose ``Origin`` is neither the
+    server's own nor one of ``allowed`` is refused (403) before it is read. Clients that
+    are not browsers send no ``Origin``."""
+
+    def __init__(self, app, allowed: tuple[str, ...] = ()):
+        self.app, self.allowed = app, {o.rstrip("/") for o in allowed}
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        headers = dict(scope.get("headers") or [])
+        origin = headers.get(b"origin", b"").decode("latin-1").rstrip("/")
+        host = headers.get(b"host", b"").decode("latin-1")
+        if not origin or origin in self.allowed or urlsplit(origin).netloc == host:
+            return await self.app(scope, receive, send)
+        response = JSONResponse(
+            {"detail": f"cross-origin request from {origin} refused; allow it with --cors-origin"},
+            status_code=403,
+        )
+        return await response(scope, receive, send)
 
 
 class TokenGuard:

@@ -261,6 +261,25 @@ def test_multipart_field_names_are_exact(client):
     _error(client.post("/predict", files=extra, data=ok_data), 422, "images.front")
 
 
+def test_cross_site_requests_are_refused_unless_allowed(served):
+    ckpt, _, _ = served
+    client = TestClient(create_app(ckpt))
+    evil = {"Origin": "http://evil.example"}
+    files, data = _multipart()  # what a cross-site HTML form can send without a preflight
+    resp = client.post("/predict", files=files, data=data, headers=evil)
+    assert resp.status_code == 403 and "--cors-origin" in resp.text
+    assert "access-control-allow-origin" not in resp.headers
+    same = {"Origin": "http://testserver"}
+    assert client.post("/predict", json=_payload(), headers=same).status_code == 200
+    assert client.post("/predict", json=_payload()).status_code == 200  # no Origin: no browser
+    allowed = TestClient(create_app(ckpt, cors_origins=("http://lab.example",)))
+    lab = {"Origin": "http://lab.example"}
+    resp = allowed.post("/predict", json=_payload(), headers=lab)
+    assert resp.status_code == 200
+    assert resp.headers["access-control-allow-origin"] == "http://lab.example"
+    assert allowed.post("/predict", json=_payload(), headers=evil).status_code == 403
+
+
 def test_a_chunked_multipart_body_over_the_limit_gets_413(served):
     ckpt, _, _ = served
     small = TestClient(create_app(ckpt, max_body_bytes=20_000))
