@@ -48,6 +48,18 @@ def main(argv: list[str] | None = None) -> int:
         help="how long a forward waits for requests still being decoded",
     )
     p.add_argument(
+        "--max-queue",
+        type=int,
+        default=64,
+        help="requests admitted per model (being decoded or queued); more get 503",
+    )
+    p.add_argument(
+        "--request-timeout-s",
+        type=float,
+        default=30.0,
+        help="a request not answered within this many seconds gets 503",
+    )
+    p.add_argument(
         "--cors-origin",
         action="append",
         default=[],
@@ -65,7 +77,13 @@ def main(argv: list[str] | None = None) -> int:
         args.checkpoint,
         args.reports,
         int(args.max_body_mb * 1024 * 1024),
-        Batching(args.max_batch, args.max_wait_ms, args.torch_threads),
+        Batching(
+            args.max_batch,
+            args.max_wait_ms,
+            args.torch_threads,
+            args.max_queue,
+            args.request_timeout_s,
+        ),
         args.max_pixels,
         tuple(args.cors_origin),
     )

@@ -15,6 +15,7 @@ one thread against 36 ms with two at batch 1, 67 against 78 ms at batch 8.
 
 from __future__ import annotations
 
+import math
 import queue
 import threading
 import time
@@ -99,10 +100,17 @@ class Batching:
     max_batch: int = 8
     max_wait_ms: float = 5.0
     torch_threads: int = 1
+    # Requests admitted per model (being decoded or queued); more get 503 at once rather
+    # than waiting behind a queue that only grows.
+    max_queue: int = 64
+    # A request not answered within this many seconds gets 503 (its queued job is dropped).
+    timeout_s: float = 30.0
 
     def __post_init__(self) -> None:
         if self.max_batch < 1 or self.max_wait_ms < 0 or self.torch_threads < 1:
             raise ConfigError("--max-batch and --torch-threads must be >= 1 and --max-wait-ms >= 0")
+        if self.max_queue < 1 or not self.timeout_s > 0:
+            raise ConfigError("--max-queue must be >= 1 and --request-timeout-s > 0")
 
 
 class BatchWorker:
@@ -114,8 +122,10 @@ class BatchWorker:
         self.max_batch, self.max_wait = batching.max_batch, batching.max_wait_ms / 1000.0
         self.jobs: queue.Queue[_Job | None] = queue.Queue()
         self._preparing = 0  # requests being decoded for this model
+        self._running = 0  # requests in the forward now
         self._lock = threading.Lock()
         self.batches: list[int] = []  # sizes of the batches run (for tests and figures)
+        self.last_forward_s: float | None = None
         self.thread = threading.Thread(
             target=self._run, name=f"infer-{predictor.name}", daemon=True
         )
@@ -124,6 +134,20 @@ class BatchWorker:
     def preparing(self, delta: int) -> None:
         with self._lock:
             self._preparing += delta
+
+    def admit(self) -> bool:
+        """Count a new request in (``preparing(+1)``) unless ``max_queue`` are already in."""
+        with self._lock:
+            if self._preparing + self.jobs.qsize() + self._running >= self.batching.max_queue:
+                return False
+            self._preparing += 1
+            return True
+
+    def retry_after_s(self) -> int:
+        """Seconds until the queue has room, from the last forward's time per batch."""
+        per_batch = self.last_forward_s or 0.1
+        batches = self.jobs.qsize() / self.max_batch + 1
+        return max(1, math.ceil(batches * per_batch))
 
     @property
     def queued(self) -> int:
@@ -170,13 +194,21 @@ class BatchWorker:
             first = self.jobs.get()
             if first is None:
                 return
-            batch = self._collect(first)
+            # Jobs whose request timed out were cancelled: skip them.
+            batch = [j for j in self._collect(first) if j.future.set_running_or_notify_cancel()]
+            if not batch:
+                continue
             self.batches.append(len(batch))
+            self._running = len(batch)
+            t0 = time.perf_counter()
             try:
                 answers = self.predictor.forward([j.inputs for j in batch])
+                self.last_forward_s = time.perf_counter() - t0
             except Exception as exc:  # answered as an error to every request of the batch
                 for j in batch:
                     j.future.set_exception(exc)
                 continue
+            finally:
+                self._running = 0
             for j, a in zip(batch, answers, strict=True):
                 j.future.set_result(a)

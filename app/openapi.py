@@ -22,10 +22,10 @@ REF = "#/components/schemas/{model}"
 INFERENCE = ("/predict", "/compare")
 # The error codes each path can answer (beyond 200).
 ERROR_CODES = {
-    "/predict": (401, 404, 413, 415, 422),
-    "/compare": (401, 404, 413, 415, 422),
-    "/samples": (404, 422),
-    "/samples/{sample_id}": (404, 422),
+    "/predict": (401, 403, 404, 413, 415, 422, 503),
+    "/compare": (401, 403, 404, 413, 415, 422, 503),
+    "/samples": (401, 403, 404, 422),
+    "/samples/{sample_id}": (401, 403, 404, 422),
 }
 
 

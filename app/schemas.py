@@ -129,5 +129,11 @@ ERRORS = {
     404: (MessageErrorBody, "unknown model or sample"),
     413: (MessageErrorBody, "request body over --max-body-mb"),
     415: (MessageErrorBody, "neither application/json nor multipart/form-data"),
+    403: (MessageErrorBody, "a cross-origin request from an origin not allowed (--cors-origin)"),
     422: (ValidationErrorBody, "an input that cannot be built; loc names the field"),
+    503: (
+        MessageErrorBody,
+        "the model's queue is full (--max-queue) or the request timed out "
+        "(--request-timeout-s); retry after the Retry-After header's seconds",
+    ),
 }

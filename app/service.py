@@ -129,9 +129,28 @@ class Models:
         return self.workers[name]
 
     async def answer(self, worker: BatchWorker, raw: RawInputs) -> dict:
-        """Decode and build in a worker thread, then wait for the model's worker."""
+        """Admit, decode and build in a worker thread, then wait for the model's worker;
+        503 with ``Retry-After`` when the queue is full or the answer takes too long."""
+        if not worker.admit():
+            raise HTTPException(
+                status_code=503,
+                detail=f"{worker.predictor.name}: {worker.batching.max_queue} requests are "
+                "already queued (--max-queue); retry later",
+                headers={"Retry-After": str(worker.retry_after_s())},
+            )
+        timeout = worker.batching.timeout_s
+        try:
+            return await asyncio.wait_for(self._answer(worker, raw), timeout)
+        except TimeoutError:
+            raise HTTPException(
+                status_code=503,
+                detail=f"{worker.predictor.name}: no answer within {timeout:g} s "
+                "(--request-timeout-s); retry later",
+                headers={"Retry-After": str(worker.retry_after_s())},
+            ) from None
+
+    async def _answer(self, worker: BatchWorker, raw: RawInputs) -> dict:
         p = worker.predictor
-        worker.preparing(+1)
         try:
             inputs = await run_in_threadpool(
                 lambda: p.build(

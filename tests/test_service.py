@@ -179,6 +179,62 @@ def test_health_answers_while_a_forward_runs(two_models):
         thread.join(timeout=10)
 
 
+def _gated(app, name: str) -> threading.Event:
+    """Hold the model's forwards until the returned event is set (the real forward then)."""
+    predictor = app.state.models.workers[name].predictor
+    real, gate = predictor.forward, threading.Event()
+
+    def held(inputs):
+        gate.wait(timeout=30)
+        return real(inputs)
+
+    predictor.forward = held
+    return gate
+
+
+def test_a_full_queue_gets_503_with_retry_after_and_nothing_is_lost(two_models):
+    from app.inference import Batching
+
+    app = create_app(two_models[:1], batching=Batching(max_batch=1, max_queue=2))
+    gate = _gated(app, "ru_sidecar")
+    worker = app.state.models.workers["ru_sidecar"]
+    client = TestClient(app)
+    with ThreadPoolExecutor(2) as pool:
+        admitted = [pool.submit(client.post, "/predict", json=_payload()) for _ in range(2)]
+        deadline = time.monotonic() + 20
+        while worker._running + worker.queued < 2 and time.monotonic() < deadline:
+            time.sleep(0.01)  # one in the (held) forward, one queued
+        over = client.post("/predict", json=_payload())
+        assert over.status_code == 503 and "--max-queue" in over.text
+        assert int(over.headers["retry-after"]) >= 1
+        assert client.get("/healthz").status_code == 200  # the server itself answers
+        gate.set()
+        assert [f.result().status_code for f in admitted] == [200, 200]
+    assert client.post("/predict", json=_payload()).status_code == 200  # room again
+
+
+def test_a_request_that_times_out_gets_503_and_its_queued_job_is_dropped(two_models):
+    from app.inference import Batching
+
+    app = create_app(two_models[:1], batching=Batching(max_batch=1, timeout_s=2.0))
+    gate = _gated(app, "ru_sidecar")
+    worker = app.state.models.workers["ru_sidecar"]
+    client = TestClient(app)
+    with ThreadPoolExecutor(2) as pool:
+        first = pool.submit(client.post, "/predict", json=_payload())  # held in the forward
+        second = pool.submit(client.post, "/predict", json=_payload())  # queued behind it
+        for f in (first, second):
+            r = f.result()
+            assert r.status_code == 503 and "--request-timeout-s" in r.text, r.text
+            assert int(r.headers["retry-after"]) >= 1
+    batches = len(worker.batches)
+    gate.set()
+    ok = client.post("/predict", json=_payload())
+    assert ok.status_code == 200
+    # The held forward finished and the fresh request ran; the timed-out queued job did not.
+    assert len(worker.batches) == batches + 1
+
+
 def test_several_models_and_their_comparison(client):
     models = client.get("/models").json()["models"]
     assert [m["config_id"] for m in models] == ["ru_sidecar", "plain_wp"]
