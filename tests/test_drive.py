@@ -360,6 +360,18 @@ def test_a_scenario_replays_the_log_then_is_scored_from_its_start(tiny_route):
     rest = float(np.hypot(*np.diff(logged, axis=0).T).sum())
     # Scored to within the completion margin of length_m metres along the route plan.
     assert scenario.length_m - 8.0 < result.distance_m < rest
+    # Scored from the handover: with ten history frames and 20 m to drive, the policy
+    # itself drives the 20 m, less the 3 m completion margin (distance_m is the policy's;
+    # crediting the history would end the drive 4-5 m early).
+    warm = 10
+    begin = scenario.handover - warm
+    logged = np.array([(f.ego.x, f.ego.y) for f in expert.frames[begin : scenario.handover + 1]])
+    history = float(np.hypot(*np.diff(logged, axis=0).T).sum())
+    assert history > 3.0  # the expert is moving before the handover
+    limits = DriveLimits(warm_frames=warm, start_frame=begin, length_m=20.0)
+    short = drive(setting, expert, LoggedExpertPolicy(expert), limits)
+    assert short.ending == "completed"
+    assert 20.0 - 3.0 - 1.5 < short.distance_m < 20.0 + 1.5
     stopped = drive(setting, expert, StopPolicy(), limits)
     assert stopped.ending in ("blocked", "timeout") and stopped.completion < 50.0
 

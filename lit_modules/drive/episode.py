@@ -208,12 +208,13 @@ class _Tally:
 class DriveLimits:
     """Where an episode starts and ends. A scenario (``start_frame`` > 0) replays the logged
     expert in SUMO up to ``start_frame`` unscored and unrendered, so traffic and route
-    planners are exactly where the recording had them, then is scored over ``length_m``
-    metres of the route from there."""
+    planners are exactly where the recording had them; SUMO then drives the
+    ``warm_frames`` history frames the model observes, and the policy is scored over
+    ``length_m`` metres of the route from its handover (``start_frame + warm_frames``)."""
 
     max_seconds: float | None = None  # default: twice the expert's time plus 20 s
     warm_frames: int = 0  # frames SUMO drives before the policy (the model's history)
-    start_frame: int = 0  # the first scored frame
+    start_frame: int = 0  # the first frame of a scenario (its history), replayed up to
     length_m: float | None = None  # route metres to drive from the start (None: to its end)
     video_every: int = 0  # keep the front view every n-th policy step (0: no video)
 
@@ -244,13 +245,16 @@ class ClosedLoopRunner(EpisodeRunner):
         self.lights = {h.uid: h for h in town.lights}
         self.plan = expert.plan.points
         points = [(f.ego.x, f.ego.y) for f in expert.frames]
-        start = limits.start_frame
-        self.origin = _progress_of(self.plan, points[: start + 1]) if start else 0
+        # A scenario (start_frame > 0) is scored from its handover: the metres SUMO's
+        # expert drives during the history frames are not the policy's, and its length
+        # is measured from there. A whole route is scored from its start.
+        scored = limits.handover if limits.start_frame else 0
+        self.origin = _progress_of(self.plan, points[: scored + 1]) if scored else 0
         self.goal = _progress_of(self.plan, points)
-        expert_frames = len(points) - start
+        expert_frames = len(points) - scored
         if limits.length_m is not None:
             self.goal = min(self.goal, self.origin + int(limits.length_m))
-            expert_frames = _frames_to(self.plan, points[start:], self.origin, self.goal)
+            expert_frames = _frames_to(self.plan, points[scored:], self.origin, self.goal)
         self.max_s = limits.max_seconds or 2.0 * expert_frames * STEP_S + 20.0
         self.video: list[Image.Image] = []
 
