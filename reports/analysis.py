@@ -257,12 +257,13 @@ def paired(sets, config: str, baseline: str, seeds: list[int], route_idx, n_rout
     two-level bootstrap, the variance components and the design's power."""
     base = np.array([route_means(sets[(baseline, s)].fde, route_idx, n_routes) for s in seeds])
     conf = np.array([route_means(sets[(config, s)].fde, route_idx, n_routes) for s in seeds])
-    keep = np.isfinite(base - conf).all(axis=0)
-    grid = (base - conf)[:, keep]
+    diff = base - conf
+    keep = np.isfinite(diff).all(axis=0)
+    grid = diff[:, keep]
     d = grid.mean(axis=0)
     lo, hi = bootstrap_ci(d)
     wins = int((d > 0).sum())
-    out = {
+    return {
         "config": config,
         "baseline": baseline,
         "mean_delta": float(d.mean()),
@@ -272,8 +273,7 @@ def paired(sets, config: str, baseline: str, seeds: list[int], route_idx, n_rout
         "wins": wins,
         "routes": len(d),
         "win_rate": wins / len(d) if len(d) else None,
-    }
-    return out | seed_aware(grid, float(base[:, keep].mean()))
+    } | seed_aware(grid, float(base[:, keep].mean()))
 
 
 def seed_aware(grid: np.ndarray, baseline_fde: float) -> dict:

@@ -179,26 +179,25 @@ def test_health_answers_while_a_forward_runs(two_models):
         thread.join(timeout=10)
 
 
-def _gated(app, name: str) -> threading.Event:
-    """Hold the model's forwards until the returned event is set (the real forward then)."""
-    predictor = app.state.models.workers[name].predictor
-    real, gate = predictor.forward, threading.Event()
+def _held(two_models, **batching):
+    """A one-model client whose forwards wait until the returned event is set (the real
+    forward then), with its worker."""
+    from app.inference import Batching
+
+    app = create_app(two_models[:1], batching=Batching(max_batch=1, **batching))
+    worker = app.state.models.workers["ru_sidecar"]
+    real, gate = worker.predictor.forward, threading.Event()
 
     def held(inputs):
         gate.wait(timeout=30)
         return real(inputs)
 
-    predictor.forward = held
-    return gate
+    worker.predictor.forward = held
+    return TestClient(app), worker, gate
 
 
 def test_a_full_queue_gets_503_with_retry_after_and_nothing_is_lost(two_models):
-    from app.inference import Batching
-
-    app = create_app(two_models[:1], batching=Batching(max_batch=1, max_queue=2))
-    gate = _gated(app, "ru_sidecar")
-    worker = app.state.models.workers["ru_sidecar"]
-    client = TestClient(app)
+    client, worker, gate = _held(two_models, max_queue=2)
     with ThreadPoolExecutor(2) as pool:
         admitted = [pool.submit(client.post, "/predict", json=_payload()) for _ in range(2)]
         deadline = time.monotonic() + 20
@@ -214,12 +213,7 @@ def test_a_full_queue_gets_503_with_retry_after_and_nothing_is_lost(two_models):
 
 
 def test_a_request_that_times_out_gets_503_and_its_queued_job_is_dropped(two_models):
-    from app.inference import Batching
-
-    app = create_app(two_models[:1], batching=Batching(max_batch=1, timeout_s=2.0))
-    gate = _gated(app, "ru_sidecar")
-    worker = app.state.models.workers["ru_sidecar"]
-    client = TestClient(app)
+    client, worker, gate = _held(two_models, timeout_s=2.0)
     with ThreadPoolExecutor(2) as pool:
         first = pool.submit(client.post, "/predict", json=_payload())  # held in the forward
         second = pool.submit(client.post, "/predict", json=_payload())  # queued behind it
