@@ -8,8 +8,10 @@ leaves whole seeds to publish (``reports publish --seeds``); each run's best
 checkpoint (by validation FDE) evaluates the test split exactly once; then the analysis
 (``python -m reports analyze`` over the ladder's seeds) writes ``DIR/results.json``. Runs
 are subprocesses of ``python -m lit_modules.fit`` under ``DIR/runs/<config>/seed<s>``: a
-finished run is skipped, a run killed half-way resumes from its ``last.ckpt``. Arguments
-after ``--`` go to every ``fit`` call. Locally ``--jobs`` runs go side by side (default: the machine's CPUs
+finished run is skipped, a run killed half-way resumes from its ``last.ckpt``. ``--recipe
+NAME`` lays the preset's named recipe (``configs/<preset>/recipes/NAME.yaml``, e.g. the
+``cpu`` preset's ``converged``) over every row's config; arguments after ``--`` go to every
+``fit`` call after it. Locally ``--jobs`` runs go side by side (default: the machine's CPUs
 divided by the preset's CPUs per run).
 
 With ``--ray`` every (config, seed) fit and its evaluation is one Ray task declaring the
@@ -41,9 +43,11 @@ from lit_modules.presets import (
     ALL,
     LADDER,
     PRESETS,
+    RECIPES,
     TEACHER_CONFIG,
     TEACHER_FILE,
     config_path,
+    recipe_path,
 )
 from lit_modules.records import records_name
 
@@ -101,8 +105,10 @@ class Ladder:
         jobs: int | None = None,
         split: str = "test",
         closed_loop: bool = False,
+        recipe: str | None = None,
     ):
         self.configs, self.seeds, self.preset = configs, seeds, preset
+        self.recipe = recipe
         self.closed_loop = closed_loop
         self.data, self.out, self.fit_args, self.generate = (
             Path(data),
@@ -218,6 +224,7 @@ class Ladder:
         cmd = [
             "--config",
             str(config_path(cid, self.preset)),
+            *(["--config", str(recipe_path(self.recipe, self.preset))] if self.recipe else []),
             "--data.root",
             str(self.data),
             "--trainer.default_root_dir",
@@ -484,6 +491,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--configs", nargs="+", default=["all"])
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     p.add_argument("--preset", default="cpu", choices=["cpu", "paper"])
+    p.add_argument(
+        "--recipe",
+        help="a named recipe laid over every row's config (configs/<preset>/recipes/): "
+        + "; ".join(f"{p}: {', '.join(r)}" for p, r in RECIPES.items() if r),
+    )
     p.add_argument("--data", required=True, help="dataset root")
     p.add_argument("--out", required=True, help="ladder directory (runs, records, results.json)")
     p.add_argument(
@@ -521,6 +533,9 @@ def main(argv: list[str] | None = None) -> int:
         help="runs at a time without --ray (default: this machine's CPUs / CPUs per run)",
     )
     args = p.parse_args(argv)
+    if args.recipe and args.recipe not in RECIPES[args.preset]:
+        known = ", ".join(RECIPES[args.preset]) or "none"
+        p.error(f"the {args.preset} preset has no recipe {args.recipe!r} (it has: {known})")
     ladder = Ladder(
         resolve_configs(args.configs),
         args.seeds,
@@ -533,6 +548,7 @@ def main(argv: list[str] | None = None) -> int:
         args.jobs,
         args.split,
         args.closed_loop,
+        args.recipe,
     )
     return ladder.run(args.ray)
 

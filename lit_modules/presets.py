@@ -222,6 +222,32 @@ PRESETS = {
 }
 
 
+# Named recipes: partial configs laid over a row's (``fit --config ROW --config RECIPE``,
+# ``ladder --recipe NAME``), the same for every row of the ladder.
+RECIPES: dict[str, dict[str, dict]] = {
+    "cpu": {
+        # C1 of results/mini-cpu-v2/recipe.md, frozen on validation (seed 0): every row
+        # trained until five full validations, 1,000 steps apart, bring no better FDE, at
+        # most 30,000 steps (max_epochs no longer caps it), sidecar terms scaled.
+        "converged": {
+            "trainer": {"max_steps": 30000, "max_epochs": -1, "val_check_interval": 1000},
+            "model": {"config": {"losses": {"scaled": True}}},
+            "data": {"eval_sample_interval": 2},
+            "run": {
+                "checkpoint_every_n_steps": 1000,
+                "subset_val_every_n_steps": 0,
+                "early_stop_patience": 5,
+            },
+        },
+    },
+    "paper": {},
+}
+
+
+def recipe_path(name: str, preset: str) -> Path:
+    return CONFIGS / preset / "recipes" / f"{name}.yaml"
+
+
 def render(config_id: str, preset: str, seed: int = 0) -> dict:
     """The full LightningCLI config of one ladder row in one preset."""
     row = ALL[config_id]
@@ -316,6 +342,14 @@ def write_all() -> list[Path]:
             path.write_text(
                 header(cid, preset) + yaml.safe_dump(render(cid, preset), sort_keys=False)
             )
+            out.append(path)
+        for name, recipe in RECIPES[preset].items():
+            path = recipe_path(name, preset)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            head = (
+                f"# The {name} recipe, {preset} preset. Written by python -m lit_modules.presets.\n"
+            )
+            path.write_text(head + yaml.safe_dump(recipe, sort_keys=False))
             out.append(path)
     return out
 

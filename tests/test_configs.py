@@ -7,7 +7,9 @@ import yaml
 
 from lit_modules.config import LossWeights, ModelConfig, run_model_section
 from lit_modules.fit import build_cli
-from lit_modules.presets import ALL, LADDER, PRESETS, config_path, render
+from lit_modules.ladder import Ladder
+from lit_modules.ladder import main as ladder_main
+from lit_modules.presets import ALL, LADDER, PRESETS, RECIPES, config_path, recipe_path, render
 
 
 @pytest.mark.parametrize("preset", sorted(PRESETS))
@@ -76,6 +78,47 @@ def test_cli_builds_models_from_the_configs(config_id, preset, tmp_path):
         render(config_id, preset)["data"]["image_size"]
     )
     assert cli.model.cfg.encoder.history == render(config_id, preset)["data"]["history"]
+
+
+@pytest.mark.parametrize(
+    ("preset", "name"), [(p, n) for p, recipes in sorted(RECIPES.items()) for n in recipes]
+)
+def test_committed_recipe_matches_the_table(preset, name):
+    committed = yaml.safe_load(recipe_path(name, preset).read_text())
+    assert committed == RECIPES[preset][name], "run: python -m lit_modules.presets"
+
+
+def test_a_recipe_overrides_its_keys_and_keeps_the_rows(tmp_path):
+    """Laid over a row, the converged recipe changes only what it names: the row's own loss
+    weights survive the recipe's nested ``losses.scaled``."""
+    ladder = Ladder(
+        ["ru_sidecar"], [0], "cpu", tmp_path / "d", tmp_path / "o", [], recipe="converged"
+    )
+    cmd = ladder._fit_command("ru_sidecar", 0)
+    assert cmd[:4] == [
+        "--config",
+        str(config_path("ru_sidecar", "cpu")),
+        "--config",
+        str(recipe_path("converged", "cpu")),
+    ]
+    cli = build_cli([*cmd, "--trainer.default_root_dir", str(tmp_path / "r")])
+    c = cli.config
+    assert (c.trainer.max_steps, c.trainer.max_epochs, c.trainer.val_check_interval) == (
+        30000,
+        -1,
+        1000,
+    )
+    assert c.run.early_stop_patience == 5 and c.data.eval_sample_interval == 2
+    assert c.data.sample_interval == render("ru_sidecar", "cpu")["data"]["sample_interval"]
+    losses = vars(c.model.config.losses)
+    assert losses == {**render("ru_sidecar", "cpu")["model"]["config"]["losses"], "scaled": True}
+
+
+def test_an_unknown_recipe_is_refused_with_the_known_ones(tmp_path, capsys):
+    args = ["--preset", "cpu", "--recipe", "fast", "--data", str(tmp_path), "--out", str(tmp_path)]
+    with pytest.raises(SystemExit):
+        ladder_main(args)
+    assert "has no recipe 'fast' (it has: converged)" in capsys.readouterr().err
 
 
 def test_run_model_section_reads_both_run_config_layouts():
