@@ -52,17 +52,33 @@ from lit_modules.presets import (
 from lit_modules.records import records_name
 
 REFERENCES = ("sim_state", "sim_state_ru", "ego_status", "const_vel")
+# The rows that answer the paper's question, with the references they are read against:
+# a ladder runs them over every seed before the ablations and diagnostics.
+DECISIVE = (
+    "plain_wp",
+    "wp_student",
+    "ru_sidecar",
+    "wp_student_teacher",
+    "ru_sidecar_teacher",
+    "sim_state",
+    "ego_status",
+    "const_vel",
+)
+GROUPS = {"all": (*LADDER, *REFERENCES), "decisive": DECISIVE}
 DONE = "DONE.json"
 _PRINT = threading.Lock()
 
 
 def resolve_configs(names: list[str]) -> list[str]:
-    if names == ["all"]:
-        return [*LADDER, *REFERENCES]
-    unknown = [n for n in names if n not in ALL]
+    """Config ids, with the groups (``all``, ``decisive``) expanded, each once in order."""
+    unknown = [n for n in names if n not in ALL and n not in GROUPS]
     if unknown:
-        raise SystemExit(f"error: unknown configs {unknown}; choose from {', '.join(ALL)} or 'all'")
-    return names
+        raise SystemExit(
+            f"error: unknown configs {unknown}; choose from {', '.join(ALL)} "
+            f"or a group ({', '.join(GROUPS)})"
+        )
+    expanded = [c for n in names for c in GROUPS.get(n, (n,))]
+    return list(dict.fromkeys(expanded))
 
 
 def needs_teacher(cid: str) -> bool:

@@ -35,7 +35,7 @@ from torch import nn
 
 from datamodules.cli import image_size
 from datamodules.errors import DataError, command
-from datamodules.files import atomic_write, atomic_write_text
+from datamodules.files import atomic_write, atomic_write_text, file_sha256
 from datamodules.provenance import git_revision, versions
 from datamodules.sim.dense import (
     DEPTH_UNITS_PER_M,
@@ -53,7 +53,6 @@ from lit_modules.pretrain_data import (
     VAL_FRACTION,
     DenseSet,
     build_dense_set,
-    file_sha256,
     list_pretrain_routes,
     provenance_path,
     split_routes,

@@ -15,7 +15,6 @@ one with the weights' pretraining data.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import random
 from concurrent.futures import ThreadPoolExecutor
@@ -25,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from datamodules.errors import DataError
+from datamodules.files import file_sha256
 from datamodules.images import frame_views_at
 from datamodules.lmdrive.conventions import VIEWS
 from datamodules.lmdrive.reader import Route, RouteInfo, list_routes
@@ -198,14 +198,6 @@ def valid_depth(depth_cm: np.ndarray, layout: np.ndarray) -> np.ndarray:
 
 def provenance_path(weights: Path) -> Path:
     return Path(weights).with_suffix(PROVENANCE_SUFFIX)
-
-
-def file_sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
 
 
 def read_provenance(weights: Path) -> dict:

@@ -33,6 +33,19 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--split", default="test")
     c.add_argument("--gallery", type=int, default=2)
     c.add_argument("--seeds", type=int, nargs="+", help="results and report of these seeds only")
+    c.add_argument(
+        "--checkpoints",
+        nargs="+",
+        metavar="CONFIG",
+        help="also publish these configs' best checkpoints, weights only (every --seeds)",
+    )
+    c.add_argument("--samples", type=int, default=4, help="test samples stored with them")
+    v = sub.add_parser(
+        "verify",
+        help="check a results folder's published checkpoints: their sha256, and that they "
+        "reproduce the records on the stored test samples",
+    )
+    v.add_argument("--results", type=Path, required=True, help="a results folder")
     m = sub.add_parser("markdown", help="results.json as Markdown tables beside the paper's")
     m.add_argument("--results", type=Path, required=True)
     args = p.parse_args(argv)
@@ -48,15 +61,30 @@ def main(argv: list[str] | None = None) -> int:
         write_results(results, args.out)
         print(f"wrote {args.out} ({len(results['main'])} configurations)")
         return 0
+    if args.cmd == "verify":
+        from reports.checkpoints import reproduce
+
+        for name, err in reproduce(args.results).items():
+            print(f"{name}: sha256 ok, reproduces its records (max |Δ| {err:.1e} m)")
+        return 0
     if args.cmd == "publish":
         from reports.publish import publish
 
-        done = publish(args.ladder, args.out, args.split, args.gallery, args.seeds)
+        done = publish(
+            args.ladder,
+            args.out,
+            args.split,
+            args.gallery,
+            args.seeds,
+            args.checkpoints,
+            args.samples,
+        )
         print(
             f"published {done['records']} records files ({done['configs']} configurations, "
             f"revision {done['revision']}"
             + (f", closed loop {done['drive_revision']}" if done["drive_revision"] else "")
             + f") to {done['out']}"
+            + (f", with {len(done['checkpoints'])} checkpoints" if done["checkpoints"] else "")
         )
         return 0
     from reports.build import build_report

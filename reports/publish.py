@@ -7,8 +7,10 @@ training and evaluation provenance must name the same git revision, none with un
 changes, or nothing is written. Closed-loop records may come from a later commit (driving
 is added to a finished ladder), but again from one clean commit for all of them. Records
 are copied losslessly (the same rows and metadata, re-encoded with zstd to keep the
-repository small). The output folder is replaced atomically; the hand-written files
-already there (``recipe.md``, ``probe.json``) are kept.
+repository small). With ``--checkpoints CONFIG…`` the best checkpoints of those configs
+come too, weights only, with their sha256 and a few test samples' inputs
+(:mod:`reports.checkpoints`). The output folder is replaced atomically; the hand-written
+files already there (``recipe.md``, ``probe.json``) are kept.
 
 The published folder keeps the ladder's own layout for what the ladder needs to resume —
 ``records/``, the runs' ``DONE.json`` markers and the teacher export — so a ladder
@@ -98,10 +100,15 @@ def publish(
     split: str = "test",
     gallery: int = 2,
     seeds: list[int] | None = None,
+    checkpoints: list[str] | None = None,
+    samples: int = 4,
 ) -> dict:
     """Copy, re-analyse and build (over ``seeds`` only, when given: every record is copied,
-    the results and report cover those seeds); the summary of what was published."""
+    the results and report cover those seeds), with the weights-only best checkpoints of
+    ``checkpoints`` (configs; :mod:`reports.checkpoints`); the summary of what was
+    published."""
     from reports.build import build_report
+    from reports.checkpoints import CHECKPOINTS, publish_checkpoints
 
     ladder, out = Path(ladder), Path(out)
     records = ladder / "records"
@@ -128,7 +135,13 @@ def publish(
         )
         for name, data in kept.items():
             (tmp / name).write_bytes(data)
+        published = (
+            publish_checkpoints(ladder, tmp / CHECKPOINTS, checkpoints, seeds, split, samples)
+            if checkpoints
+            else []
+        )
     return {
+        "checkpoints": published,
         "revision": revision,
         "drive_revision": drive_revision,
         "records": n,

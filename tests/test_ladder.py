@@ -50,6 +50,20 @@ def test_ladder_runs_everything_once_and_analyses(ladder, capsys):
     assert "done val" in table and "seed 0" in table
 
 
+def test_config_groups_expand_once_in_order():
+    from lit_modules.ladder import DECISIVE
+    from lit_modules.presets import BASELINE, CONTROL, PRIMARY
+
+    assert resolve_configs(["decisive", "plain_wp", "fwd_final"]) == [*DECISIVE, "fwd_final"]
+    assert {BASELINE, CONTROL, PRIMARY, "sim_state", "const_vel"} <= set(DECISIVE)
+    every = resolve_configs(["all"])
+    assert set(DECISIVE) < set(every) and len(every) == len(set(every)) == 15
+    with pytest.raises(
+        SystemExit, match=r"unknown configs \['decisve'\].*a group \(all, decisive\)"
+    ):
+        resolve_configs(["decisve"])
+
+
 def test_runs_go_seed_by_seed_with_the_teacher_rows_last_in_each_seed(tmp_path):
     """An interrupted ladder leaves whole seeds: every run of seed s is ordered before any
     of seed s + 1, and within a seed the rows needing the teacher's export come last."""

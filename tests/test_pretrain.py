@@ -16,6 +16,7 @@ import torch
 from PIL import Image
 
 from datamodules.errors import DataError
+from datamodules.files import file_sha256
 from datamodules.lmdrive.conventions import CAMERA_RIG, VIEWS
 from datamodules.sim.dense import (
     DENSE_FILE,
@@ -40,7 +41,6 @@ from lit_modules.pretrain import DEFAULT_BACKBONE, encoder_backbone, main
 from lit_modules.pretrain_data import (
     build_dense_set,
     check_disjoint,
-    file_sha256,
     list_pretrain_routes,
     provenance_path,
 )

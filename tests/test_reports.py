@@ -238,3 +238,61 @@ def test_a_row_worse_than_its_control_reads_higher_not_a_negative_reduction() ->
         "- `ru_sidecar` vs `wp_student`: FDE 2.200 vs 2.000 m, 10.0 % higher (paper: 28.7 % lower)"
     )
     assert better == "- `ru_no_dyn` vs `wp_student`: FDE 1.500 vs 2.000 m, 25.0 % lower"
+
+
+def test_published_checkpoints_are_weights_only_and_reproduce_their_records(
+    ladder, tmp_path, capsys, monkeypatch
+):
+    """``publish --checkpoints`` writes the best checkpoints without optimizer state, their
+    sha256 and a few samples' inputs; ``verify`` reruns them on those inputs and finds the
+    recorded predictions, and fails, naming the file, on a changed checkpoint or records
+    that another run wrote."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    import torch
+
+    from lit_modules.checkpoint import load_module
+    from reports import checkpoints as ck
+
+    _, out, rc = ladder
+    assert rc == 0
+    lad = tmp_path / "ladder"
+    shutil.copytree(out, lad)
+    _stamp(lad / "records", "abc123")
+    dst = tmp_path / "results" / "small"
+    args = ["publish", "--ladder", str(lad), "--out", str(dst), "--gallery", "0"]
+    args += ["--checkpoints", "ru_sidecar", "plain_wp", "--samples", "3"]
+    monkeypatch.setattr(ck, "BUDGET_BYTES", 1000)
+    assert reports_main(args) == 2
+    assert "over the 0 MB a results folder may hold" in capsys.readouterr().err
+    assert not dst.exists()  # nothing published
+    monkeypatch.undo()
+    assert reports_main(args) == 0
+    assert "with 4 checkpoints" in capsys.readouterr().out
+    folder = dst / "checkpoints"
+    names = sorted(p.name for p in folder.glob("*.ckpt"))
+    assert names == [f"{c}_seed{s}.ckpt" for c in ("plain_wp", "ru_sidecar") for s in (0, 1)]
+    for name in names:
+        slim = torch.load(folder / name, weights_only=True)
+        assert set(slim) <= set(ck.KEPT_KEYS) and "optimizer_states" not in slim
+        source = lad / "runs" / name.rsplit("_seed", 1)[0] / f"seed{name[-6]}" / "checkpoints"
+        assert (folder / name).stat().st_size < (source / "best.ckpt").stat().st_size
+        load_module(folder / name)
+    batch = ck.read_samples(folder / ck.SAMPLES)
+    assert len(batch["meta"]["sample_id"]) == 3 and batch["inputs"]["images"].dtype == torch.uint8
+    assert reports_main(["verify", "--results", str(dst)]) == 0
+    printed = capsys.readouterr().out
+    assert all(f"{name}: sha256 ok, reproduces its records" in printed for name in names)
+
+    records = dst / "records" / "plain_wp_seed1_test.parquet"
+    table = pq.read_table(records)
+    shifted = [[v + 0.01 for v in p] for p in table.column("pred").to_pylist()]
+    pred = pa.array(shifted, type=table.schema.field("pred").type)
+    pq.write_table(table.set_column(table.schema.get_field_index("pred"), "pred", pred), records)
+    assert reports_main(["verify", "--results", str(dst)]) == 2
+    assert "plain_wp_seed1.ckpt (1.00e-02 m)" in capsys.readouterr().err
+    data = bytearray((folder / "ru_sidecar_seed0.ckpt").read_bytes())
+    data[-100] ^= 0xFF
+    (folder / "ru_sidecar_seed0.ckpt").write_bytes(bytes(data))
+    assert reports_main(["verify", "--results", str(dst)]) == 2
+    assert "ru_sidecar_seed0.ckpt in" in capsys.readouterr().err
