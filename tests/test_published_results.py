@@ -1,5 +1,6 @@
-"""The committed ``results/mini-cpu`` reproduces from its own records: a subset of them
-gives the same rows of ``results.json`` and a report."""
+"""The committed results reproduce: a subset of ``results/mini-cpu``'s records gives the
+same rows of ``results.json`` and a report, and ``results/mini-cpu-v2``'s checkpoints give
+its records' predictions again."""
 
 from __future__ import annotations
 
@@ -16,11 +17,10 @@ from reports.build import build_report
 PUBLISHED = Path(__file__).resolve().parent.parent / "results" / "mini-cpu"
 SUBSET = ("plain_wp", "ego_status", "sim_state", "wp_student", "ru_sidecar")
 
-pytestmark = pytest.mark.skipif(
+
+@pytest.mark.skipif(
     not (PUBLISHED / "results.json").exists(), reason="no published mini-cpu results"
 )
-
-
 def test_a_subset_of_the_committed_records_rebuilds_their_rows_and_a_report(tmp_path):
     published = json.loads((PUBLISHED / "results.json").read_text())
     seeds = published["meta"]["seeds"]
@@ -52,3 +52,17 @@ def test_a_subset_of_the_committed_records_rebuilds_their_rows_and_a_report(tmp_
 
 def published_seeds(published: dict, config: str) -> list[int]:
     return next(r["seeds"] for r in published["main"] if r["config"] == config)
+
+
+CONVERGED = PUBLISHED.parent / "mini-cpu-v2"
+
+
+@pytest.mark.skipif(
+    not (CONVERGED / "checkpoints" / "SHA256SUMS").exists(),
+    reason="no published mini-cpu-v2 checkpoints",
+)
+def test_the_published_checkpoints_reproduce_their_committed_records():
+    from reports.checkpoints import TOLERANCE_M, reproduce
+
+    errors = reproduce(CONVERGED)
+    assert errors and max(errors.values()) <= TOLERANCE_M
