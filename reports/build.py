@@ -129,12 +129,14 @@ def _gallery(sets, config: str, out: Path, per_kind: int) -> list[dict]:
     from PIL import Image
 
     from datamodules.lmdrive.conventions import VIEWS
+    from reports.checkpoints import find_checkpoint
 
-    rs = sets[(config, min(s for c, s in sets if c == config))]
+    seed = min(s for c, s in sets if c == config)
+    rs = sets[(config, seed)]
     ds, index = _test_split(rs)
-    ckpt = rs.metadata.get("checkpoint")
+    ckpt = find_checkpoint(rs.metadata.get("checkpoint"), Path(rs.path), config, seed)
     module = None
-    if ckpt and Path(ckpt).exists():
+    if ckpt is not None:
         from lit_modules.checkpoint import load_module
 
         module, _ = load_module(ckpt)

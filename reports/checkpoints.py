@@ -45,6 +45,15 @@ def checkpoint_name(config_id: str, seed: int) -> str:
     return f"{config_id}_seed{seed}.ckpt"
 
 
+def find_checkpoint(recorded: str | None, records: Path, config_id: str, seed: int) -> Path | None:
+    """The checkpoint that wrote a records file: where the records say, else the published
+    one beside them (``<results>/checkpoints/``), else ``None``."""
+    for path in (recorded, records.parent.parent / CHECKPOINTS / checkpoint_name(config_id, seed)):
+        if path and Path(path).exists():
+            return Path(path)
+    return None
+
+
 def write_weights_only(src: Path, dst: Path) -> None:
     ckpt = read_checkpoint(src)
     slim = {k: ckpt[k] for k in KEPT_KEYS if k in ckpt}

@@ -283,6 +283,11 @@ def test_published_checkpoints_are_weights_only_and_reproduce_their_records(
     assert reports_main(["verify", "--results", str(dst)]) == 0
     printed = capsys.readouterr().out
     assert all(f"{name}: sha256 ok, reproduces its records" in printed for name in names)
+    # Where the records' own checkpoint path is gone (a fresh clone), the report's gallery
+    # takes the published one.
+    records = dst / "records" / "plain_wp_seed0_test.parquet"
+    assert ck.find_checkpoint("/gone/best.ckpt", records, "plain_wp", 0) == folder / names[0]
+    assert ck.find_checkpoint(None, records, "plain_wp", 7) is None
 
     records = dst / "records" / "plain_wp_seed1_test.parquet"
     table = pq.read_table(records)
