@@ -6,7 +6,8 @@ dataset, generating the data and its labels first when they are absent. The prot
 AdamW, gradient clipping, bf16 where the device has it, max steps, a checkpoint every N
 steps plus ``last.ckpt``, subset validation every M steps, full validation, an epoch
 limit, plateau early stopping, the best checkpoint by validation FDE, and resuming from
-``last.ckpt`` when the run directory has one.
+``last.ckpt`` when the run directory has one (from the newest readable periodic checkpoint
+when ``last.ckpt`` was cut short).
 """
 
 from __future__ import annotations
@@ -97,12 +98,15 @@ class LadderCLI(LightningCLI):
                 save_top_k=1,
                 enable_version_counter=False,
             ),
+            # In place too: a run resumed from an older periodic checkpoint (its last.ckpt
+            # cut short) writes the same step names again, not step-…-v1.ckpt beside them.
             StepCheckpoint(
                 dirpath=ckpt_dir,
                 filename="step-{step}",
                 every_n_train_steps=run.checkpoint_every_n_steps,
                 save_top_k=-1,
                 save_last=True,
+                enable_version_counter=False,
             ),
             EarlyStopping(
                 monitor=MONITOR, mode="min", patience=run.early_stop_patience, check_finite=False
@@ -111,23 +115,70 @@ class LadderCLI(LightningCLI):
         ]
         if run.subset_val_every_n_steps > 0:
             callbacks.append(SubsetValidation(run.subset_val_every_n_steps))
+        # Chosen once, here, for the logger's kept rows and for fit's ckpt_path alike.
+        self.resume_from = resume_point(ckpt_dir) if run.resume else None
         if cfg.get("logger") in (None, True):
             kwargs["logger"] = CSVLogger(str(root), name="", version="")
             if rank_zero_only.rank == 0:  # the logger writes on rank zero only
-                kwargs["logger"].experiment.metrics[:0] = _rows_before_resume(root, run.resume)
+                kwargs["logger"].experiment.metrics[:0] = _rows_before_resume(
+                    root, self.resume_from
+                )
         callbacks = [
             self._get(self.config_init, c) for c in self._parser(self.subcommand).callback_keys
         ] + callbacks
         return self._instantiate_trainer({**cfg, **kwargs}, callbacks)
 
 
-def _rows_before_resume(root: Path, resume: bool) -> list[dict]:
-    """The ``metrics.csv`` rows a resumed run keeps (those logged before the step of its
-    ``last.ckpt``; the later ones it logs again): the CSV logger starts the file afresh."""
-    last, logged = root / "checkpoints" / "last.ckpt", root / "metrics.csv"
-    if not (resume and last.exists() and logged.exists()):
+def _readable_step(path: Path) -> int:
+    """The optimizer step a checkpoint holds; raises when it cannot be read whole."""
+    ckpt = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
+    if "state_dict" not in ckpt or "global_step" not in ckpt:
+        raise ValueError("it holds no training state")
+    return int(ckpt["global_step"])
+
+
+def resume_point(ckpt_dir: Path) -> tuple[Path, int] | None:
+    """The checkpoint a run resumes from and its step: ``last.ckpt`` when it exists, or,
+    when it cannot be read (a kill or a full disk during its write), the newest readable
+    periodic checkpoint, with a warning; ``None`` for a fresh run."""
+    last = ckpt_dir / "last.ckpt"
+    if not last.exists():
+        return None
+    periodic = sorted(
+        ckpt_dir.glob("step-step=*.ckpt"),
+        key=lambda p: int(p.stem.removeprefix("step-step=")),
+        reverse=True,
+    )
+    failures = []
+    for path in (last, *periodic):
+        try:
+            step = _readable_step(path)
+        except Exception as exc:  # torch raises several types for truncated files
+            failures.append(f"{path.name} ({exc.__class__.__name__}: {str(exc)[:120]})")
+            continue
+        if failures:
+            print(
+                f"warning: cannot read {', '.join(failures)} in {ckpt_dir}; resuming from "
+                f"{path.name} (step {step}) instead",
+                file=sys.stderr,
+            )
+        return path, step
+    print(
+        f"warning: no checkpoint in {ckpt_dir} can be read ({', '.join(failures)}); "
+        "training from the start",
+        file=sys.stderr,
+    )
+    return None
+
+
+def _rows_before_resume(root: Path, resume_from: tuple[Path, int] | None) -> list[dict]:
+    """The ``metrics.csv`` rows a resumed run keeps (those logged before the step of the
+    checkpoint it resumes from; the later ones it logs again): the CSV logger starts the
+    file afresh."""
+    logged = root / "metrics.csv"
+    if resume_from is None or not logged.exists():
         return []
-    step = torch.load(last, map_location="cpu", weights_only=True, mmap=True)["global_step"]
+    step = resume_from[1]
     with logged.open(newline="") as f:
         rows = list(csv.DictReader(f))
     return [{k: v for k, v in r.items() if v != ""} for r in rows if int(r["step"]) < step]
@@ -162,9 +213,7 @@ def main(args: list[str] | None = None) -> int:
         dm.setup("fit")
         print(f"frozen features: {build_frozen_features(dm, encoder)}")
         dm.use_frozen_features(encoder.feature_set_name())
-    root = Path(trainer.default_root_dir)
-    last = root / "checkpoints" / "last.ckpt"
-    ckpt = str(last) if cli.config["run"]["resume"] and last.exists() else None
+    ckpt = str(cli.resume_from[0]) if cli.resume_from else None
     if ckpt:
         print(f"resuming from {ckpt}")
     trainer.fit(model, datamodule=dm, ckpt_path=ckpt)

@@ -94,6 +94,39 @@ def test_fit_checkpoints_provenance_and_resume(dataset, tmp_path, capsys):
     assert conv.converged == (best_step <= 0.8 * 9)
 
 
+def test_a_cut_short_last_checkpoint_resumes_from_the_newest_readable_one(
+    dataset, tmp_path, capsys
+):
+    """A kill or a full disk while ``last.ckpt`` (and the newest periodic checkpoint) were
+    written: the rerun warns, names both, resumes from step 3 and trains on to the end,
+    with each validation logged once."""
+    run = tmp_path / "run"
+    assert _fit("plain_wp", dataset, run, 6) == 0
+    ck = run / "checkpoints"
+    for name in ("last.ckpt", "step-step=6.ckpt"):
+        data = (ck / name).read_bytes()
+        (ck / name).write_bytes(data[: len(data) // 2])
+    capsys.readouterr()
+    assert _fit("plain_wp", dataset, run, 9) == 0
+    captured = capsys.readouterr()
+    assert "cannot read last.ckpt (" in captured.err and "step-step=6.ckpt (" in captured.err
+    assert "resuming from step-step=3.ckpt (step 3) instead" in captured.err
+    assert f"resuming from {ck / 'step-step=3.ckpt'}" in captured.out
+    assert read_checkpoint(ck / "last.ckpt")["global_step"] == 9
+    assert read_checkpoint(ck / "step-step=6.ckpt")["global_step"] == 6  # rewritten whole
+    assert not list(ck.glob("*-v1.ckpt"))
+    assert [s for s, _ in _train_seconds(run)] == [2, 5, 8]
+    for name in ("last.ckpt", "step-step=3.ckpt"):  # nothing readable: a fresh start
+        (ck / name).write_bytes(b"not a checkpoint")
+    for path in ck.glob("step-step=*.ckpt"):
+        path.write_bytes(b"")
+    assert _fit("plain_wp", dataset, run, 3) == 0
+    captured = capsys.readouterr()
+    assert "can be read" in captured.err and "training from the start" in captured.err
+    assert "resuming from" not in captured.out
+    assert read_checkpoint(ck / "last.ckpt")["global_step"] == 3
+
+
 def _metrics_without_clock(run) -> list[dict]:
     """Every metrics.csv row but the training clock (wall-clock seconds differ per run)."""
     import csv
