@@ -1,5 +1,5 @@
-"""Closed-loop results beside the open-loop ones: driving score, route completion and
-infractions per 100 km per driver (mean ± std over seeds), the route-paired Δ driving score
+"""Closed-loop results beside the open-loop ones: driving score, route completion, success
+(completed with no infraction) and infractions per 100 km per driver (mean ± std over seeds), the route-paired Δ driving score
 of every row against its matched control with a bootstrap CI, and how well a route's
 open-loop FDE predicts its closed-loop score (rank correlation over routes)."""
 
@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from lit_modules.drive.infractions import PENALTY
+from lit_modules.drive.infractions import DISTANCE_EVENTS, PENALTY
 from lit_modules.presets import ALL
 
 DRIVER = re.compile(r"^(?P<config>.+)_seed(?P<seed>\d+)$")
-INFRACTION_KINDS = tuple(PENALTY)
+INFRACTION_KINDS = (*PENALTY, *DISTANCE_EVENTS)
 
 
 def load_drives(folder: Path) -> dict[tuple[str, int | None], dict[str, dict]]:
@@ -118,6 +118,13 @@ def closed_loop_table(drives: dict) -> list[dict]:
                 "route_completion_std": rc_std,
                 "completed": float(
                     np.mean([r["ending"] == "completed" for run in runs for r in run.values()])
+                ),
+                # Completed with no infraction of any kind (Bench2Drive's success).
+                "success": float(
+                    np.mean([bool(r.get("success")) for run in runs for r in run.values()])
+                ),
+                "outside_lanes_pct": float(
+                    np.mean([r.get("outside_lanes_pct", 0.0) for run in runs for r in run.values()])
                 ),
                 "per_100km": {
                     k: (100.0 * counts[k] / km if km > 0 else None) for k in INFRACTION_KINDS

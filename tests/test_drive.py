@@ -81,11 +81,12 @@ def test_boxes_penalties_and_scores_by_hand():
     assert PENALTY["collision_vehicle"] == 0.60 and PENALTY["collision_layout"] == 0.65
 
 
-def _actor(sumo_id, kind, x, y, yaw=0.0, length=4.6, width=1.9) -> Actor:
-    return Actor(1, sumo_id, kind, "sedan", x, y, yaw, length, width, 1.5, 0.0, 0.0, 0)
+def _actor(sumo_id, kind, x, y, yaw=0.0, length=4.6, width=1.9, speed=0.0) -> Actor:
+    vx, vy = speed * math.cos(yaw), speed * math.sin(yaw)
+    return Actor(1, sumo_id, kind, "sedan", x, y, yaw, length, width, 1.5, vx, vy, 0)
 
 
-def _frame(ego, actors, lane, lights=None, t=10.0) -> Frame:
+def _frame(ego, actors, lane="", lights=None, t=10.0) -> Frame:
     return Frame(
         t, ego, 0.0, 0.0, lane, 0.0, actors, lights or {}, None, None, None, None, False, 13.9
     )
@@ -101,34 +102,133 @@ def grid_town(town_cache):
     return network, LaneMap(network)
 
 
-def test_a_forced_collision_and_a_red_light_are_detected_and_penalised(grid_town):
-    network, lanes = grid_town
+def _approach(network):
+    """The first light head, its stop line, and a unit vector along its approach."""
+    from lit_modules.drive.episode import stop_lines
+
     head = network.lights[0]
-    lane = next(ln for ln in network.net.getEdge(head.edge_id).getLanes() if ln.allows("passenger"))
-    x, y = lane.getShape()[-1]  # at the stop line, on the road
-    ego = _actor("ego", "vehicle", x, y)
-    stopped = _actor("parked", "vehicle", x + 2.0, y)  # the ego placed into a stopped vehicle
+    line = next(ln for ln in stop_lines(network) if ln.head == head.uid)
+    return head, line, np.array([math.cos(head.yaw), math.sin(head.yaw)])
+
+
+def test_a_red_light_is_run_when_the_rear_crosses_the_stop_line_once_per_light(grid_town):
+    network, lanes = grid_town
+    head, line, d = _approach(network)
+    stop = np.array(line.stop)
+
+    def ego_with_rear_at(s: float, yaw: float = head.yaw) -> Actor:  # s metres past the line
+        centre = stop + d * (s + 2.3)  # half of the 4.6 m car ahead of its rear
+        return _actor("ego", "vehicle", *centre, yaw=yaw, speed=3.0)
+
+    def drive(monitor, rears, light, yaw=head.yaw) -> list[str]:
+        prev = None
+        for i, s in enumerate(rears):
+            ego = ego_with_rear_at(s, yaw)
+            frame = _frame(ego, [], lights={head.uid: light}, t=10.0 + 0.1 * i)
+            monitor.check(frame, prev, ego)
+            prev = frame
+        return [i.kind for i in monitor.infractions]
+
+    # The front is 3.6 m past the line at the first frame; only the rear's crossing counts.
+    assert drive(InfractionMonitor(network, lanes), [-1.0, -0.2], LightState.RED) == []
+    red = InfractionMonitor(network, lanes)
+    assert drive(red, [-1.0, -0.2, 0.3, 1.0], LightState.RED) == ["red_light"]
+    assert red.infractions[0].other == str(head.uid)
+    # Back behind the line and across it again: the same light is not counted twice.
+    assert drive(red, [-0.5, 0.5], LightState.RED) == ["red_light"]
+    assert drive(InfractionMonitor(network, lanes), [-1.0, 1.0], LightState.GREEN) == []
+    assert drive(InfractionMonitor(network, lanes), [-1.0, 1.0], LightState.YELLOW) == []
+    backwards = head.yaw + math.pi  # rear and heading reversed: leaving the junction
+    assert drive(InfractionMonitor(network, lanes), [-1.0, 1.0], LightState.RED, backwards) == []
+    assert line.lateral[0] == pytest.approx(-0.6 * 3.2, abs=0.5) and line.lateral[1] > 0
+
+
+def test_collisions_count_again_after_five_seconds_and_five_metres(grid_town):
+    network, lanes = grid_town
+    head, _, d = _approach(network)
+    x, y = np.array([head.stop_x, head.stop_y]) - d * 20.0  # on the approach, on the road
     monitor = InfractionMonitor(network, lanes)
-    assert not monitor.check(_frame(ego, [stopped], lane.getID()), None, ego)  # on the road
-    assert [i.kind for i in monitor.infractions] == ["collision_vehicle"]
-    monitor.check(_frame(ego, [stopped], lane.getID()), None, ego)
-    assert len(monitor.infractions) == 1  # one collision per road user
-    assert driving_score(100.0, monitor.infractions) == pytest.approx(60.0)
-    # Entering the junction from this approach on red, then on green.
-    inside = next(c.getViaLaneID() for c in lane.getOutgoing() if c.getViaLaneID())
-    prev = _frame(ego, [], lane.getID(), {head.uid: LightState.RED}, t=9.9)
-    monitor.check(_frame(ego, [], inside), prev, ego)
-    assert monitor.infractions[-1].kind == "red_light"
-    green = InfractionMonitor(network, lanes)
-    prev = _frame(ego, [], lane.getID(), {head.uid: LightState.GREEN}, t=9.9)
-    green.check(_frame(ego, [], inside), prev, ego)
-    assert green.infractions == []
-    # 20 m off the road: off-road and, once, into the layout.
-    far = _actor("ego", "vehicle", x + 1000.0, y + 1000.0)
+
+    def step(t, ego, *others):
+        monitor.check(_frame(ego, list(others), t=t), None, ego)
+        return [(i.kind, i.other) for i in monitor.infractions]
+
+    moving = _actor("ego", "vehicle", x, y, head.yaw, speed=2.0)
+    lead = _actor("lead", "vehicle", x + 2.0 * d[0], y + 2.0 * d[1], head.yaw)
+    assert step(10.0, moving, lead) == [("collision_vehicle", "lead")]
+    assert len(step(12.0, moving, lead)) == 1  # 2 s later, still there: the same collision
+    away = _actor("ego", "vehicle", x - 6.0 * d[0], y - 6.0 * d[1], head.yaw, speed=2.0)
+    step(14.0, away)  # 6 m from it: the radius clears
+    assert len(step(14.5, moving, lead)) == 1  # but lead was counted only 4.5 s ago
+    walker = _actor("walker", "pedestrian", x - 1.0 * d[0], y - 1.0 * d[1], length=0.5, width=0.5)
+    assert step(15.2, moving, lead, walker)[1:] == [("collision_vehicle", "lead")]
+    assert len(step(15.3, moving, walker)) == 2  # within 5 m of the last collision
+    step(16.0, away)
+    still = _actor("ego", "vehicle", x, y, head.yaw, speed=0.05)
+    assert len(step(21.0, still, walker)) == 2  # a standing ego is hit: no infraction
+    assert step(21.1, moving, walker)[-1] == ("collision_pedestrian", "walker")
+    assert penalty(monitor.infractions) == pytest.approx(0.6 * 0.6 * 0.5)
+
+
+def test_outside_the_lanes_and_against_traffic_by_hand(grid_town):
+    network, lanes = grid_town
+    head, _, d = _approach(network)
+    centre = np.array([head.stop_x, head.stop_y]) - d * 20.0  # the rightmost lane's centre
+    right = np.array([d[1], -d[0]])
+    road = [ln for ln in network.net.getEdge(head.edge_id).getLanes() if ln.allows("passenger")]
+    half = road[0].getWidth() / 2.0
+    assert lanes.outside(*centre) == pytest.approx(-half, abs=0.05)
+    assert not lanes.against_traffic(*centre, head.yaw)
+    assert lanes.against_traffic(*centre, head.yaw + math.pi)  # the wrong way
+    assert lanes.against_traffic(*centre, head.yaw + math.radians(125))
+    assert not lanes.against_traffic(*centre, head.yaw + math.radians(115))
+    monitor = InfractionMonitor(network, lanes)
+    kinds = []
+    for t, off, yaw in [
+        (1, 0.0, 0.0),
+        (2, half + 0.4, 0.0),
+        (3, half + 0.6, 0.0),
+        (4, half + 0.7, 0.0),
+        (5, 0.0, math.pi),
+        (6, 0.0, math.pi),
+        (7, 0.0, 0.0),
+    ]:
+        p = centre + right * off
+        ego = _actor("ego", "vehicle", *p, yaw=head.yaw + yaw, speed=3.0)
+        kinds.append(monitor.check(_frame(ego, [], t=t), None, ego))
+    assert kinds == [False, False, True, True, True, True, False]
+    assert [i.kind for i in monitor.infractions] == ["outside_lanes", "wrong_way"]
+    # Far beyond any lane: into the static layout, once until it leaves.
+    far = _actor("ego", "vehicle", *(centre + right * 50.0), yaw=head.yaw, speed=3.0)
     off = InfractionMonitor(network, lanes)
-    assert off.check(_frame(far, [], lane.getID()), None, far)
-    off.check(_frame(far, [], lane.getID()), None, far)
-    assert [i.kind for i in off.infractions] == ["collision_layout"]
+    for t in (1.0, 2.0):
+        assert off.check(_frame(far, [], t=t), None, far)
+    assert [i.kind for i in off.infractions] == ["collision_layout", "outside_lanes"]
+
+
+def test_blocked_time_limit_scores_and_success_by_hand():
+    from lit_modules.drive.episode import _Tally
+    from lit_modules.drive.infractions import BLOCKED_S, route_time_limit
+
+    plan = np.stack([np.arange(100.0), np.zeros(100)], axis=1)
+    tally = _Tally()
+    for i in range(600):  # 59.9 s standing still
+        tally.account(plan, EgoState(0.0, 0.0, 0.0, 0.05), False, 0.1 * i, False)
+    assert not tally.blocked() and BLOCKED_S == 60.0
+    tally.account(plan, EgoState(0.0, 0.0, 0.0, 0.05), False, 60.0, False)
+    assert tally.blocked()
+    waiting = _Tally()
+    for i in range(1200):  # two minutes, the first at a red light
+        waiting.account(plan, EgoState(0.0, 0.0, 0.0, 0.0), False, 0.1 * i, i < 600)
+    assert waiting.elapsed - waiting.moving_at == pytest.approx(60.0) and waiting.blocked()
+    crawling = _Tally()
+    for i in range(1000):
+        crawling.account(plan, EgoState(0.0, 0.0, 0.0, 0.1), False, 0.1 * i, False)
+    assert not crawling.blocked()
+    assert route_time_limit(100.0) == pytest.approx(85.0)  # 0.8 s per metre plus 5 s
+    inf = [Infraction("collision_vehicle", 1.0, 0, 0)]
+    assert driving_score(100.0, inf, 20.0) == pytest.approx(100.0 * 0.6 * 0.8)
+    assert penalty([Infraction("outside_lanes", 1.0, 0, 0)], 10.0) == pytest.approx(0.9)
 
 
 @pytest.fixture(scope="module")
@@ -163,9 +263,13 @@ def test_a_driver_that_never_moves_is_blocked(tiny_route):
     from lit_modules.drive.routes import drive
 
     setting, expert = tiny_route
+    # The tiny route's own time limit (0.8 s per metre plus 5 s) comes before 60 s still.
     result = drive(setting, expert, StopPolicy(), DriveLimits(warm_frames=5))
+    assert result.ending == "timeout" and result.completion < 30.0
+    assert 5.0 < result.duration_s < 60.0 and not result.success
+    result = drive(setting, expert, StopPolicy(), DriveLimits(warm_frames=5, max_seconds=90.0))
     assert result.ending == "blocked" and result.completion < 30.0
-    assert result.duration_s >= 30.0
+    assert 60.0 <= result.duration_s < 61.0 and result.score == result.completion
 
 
 def test_a_trained_model_drives_and_contracts_are_checked(tiny_dataset, ladder):
@@ -212,7 +316,9 @@ def _row(route, score, completion, ending="completed", infractions=(), km=1.0, *
         "penalty": score / completion if completion else 1.0,
         "duration_s": 10.0,
         "distance_m": km * 1000.0,
-        "off_road_m": 0.0,
+        "outside_lanes_m": 0.0,
+        "outside_lanes_pct": 0.0,
+        "success": ending == "completed" and not infractions,
         "steps": 100,
         "infractions": [
             {"kind": k, "time_s": 1.0, "x": 0, "y": 0, "other": ""} for k in infractions

@@ -8,9 +8,9 @@ reference, over the whole routes and over the short scenario suite cut from them
 Each (driver, route or scenario) result is written atomically to
 ``DIR/<suite folder>/<driver>/<name>.json`` as soon as it is driven, so an interrupted run
 resumes where it stopped; at the end ``DIR/<suite folder>/<driver>.parquet`` holds one row
-per route or scenario (driving score, route completion, penalty, ending, every infraction
-with its time and place, the driven and the logged path; for scenarios the ability and
-success) with the driver's config and provenance in its metadata. ``--record-video`` also
+per route or scenario (driving score, route completion, penalty, ending, success, the
+metres outside the lanes, every infraction with its time and place, the driven and the
+logged path; for scenarios the ability, onset and takeover) with the driver's config and provenance in its metadata. ``--record-video`` also
 writes each model drive's front view as an animated WebP beside its JSON row.
 """
 
@@ -107,7 +107,9 @@ def result_row(result: RouteResult, meta: dict, logged: list, scenario: Scenario
         "penalty": result.penalty,
         "duration_s": result.duration_s,
         "distance_m": result.distance_m,
-        "off_road_m": result.off_road_m,
+        "outside_lanes_m": result.outside_lanes_m,
+        "outside_lanes_pct": result.outside_lanes_pct,
+        "success": result.success,
         "steps": result.steps,
         "infractions": [i.to_dict() for i in result.infractions],
         "path": result.path.round(2).tolist(),
@@ -119,7 +121,6 @@ def result_row(result: RouteResult, meta: dict, logged: list, scenario: Scenario
             "ability": scenario.ability,
             "onset": scenario.onset,
             "handover": scenario.handover,
-            "success": result.ending == "completed" and not result.infractions,
         }
     return row
 

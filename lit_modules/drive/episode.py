@@ -38,17 +38,25 @@ from datamodules.sim.route_plan import ExpertPlanners
 from datamodules.sim.weather import Weather
 from lit_modules.drive.control import Control, EgoState, WaypointController, bicycle_step
 from lit_modules.drive.infractions import (
-    BLOCKED_PROGRESS_M,
+    BLOCKED_MPS,
     BLOCKED_S,
+    COLLISION_MIN_MPS,
+    COLLISION_RADIUS_M,
+    COLLISION_REPEAT_S,
     COMPLETION_MARGIN_M,
     LAYOUT_M,
-    OFF_ROAD_M,
+    OUTSIDE_LANE_M,
+    RED_LIGHT_RADIUS_M,
     ROUTE_DEVIATION_M,
+    STOP_LINE_LANE_WIDTHS,
+    WRONG_WAY_DEG,
     Infraction,
     box_corners,
     boxes_overlap,
+    crossed_stop_line,
     driving_score,
     penalty,
+    route_time_limit,
 )
 
 PLAN_SEARCH_M = 40  # how far along the plan the ego's progress may jump in one step
@@ -88,10 +96,16 @@ class RouteResult:
     infractions: list[Infraction]
     duration_s: float
     distance_m: float
-    off_road_m: float
+    outside_lanes_m: float  # route metres advanced outside the lanes or against traffic
+    outside_lanes_pct: float  # ... as a share of the route metres advanced
     steps: int
     path: np.ndarray = field(repr=False)  # [steps, 2] ego centres, SUMO frame
     video: list[Image.Image] = field(default_factory=list, repr=False)  # front views
+
+    @property
+    def success(self) -> bool:
+        """Completed with no infraction of any kind (Bench2Drive's success)."""
+        return self.ending == "completed" and not self.infractions
 
 
 def to_ego(points: np.ndarray, state: EgoState) -> np.ndarray:
@@ -102,10 +116,11 @@ def to_ego(points: np.ndarray, state: EgoState) -> np.ndarray:
 
 
 class LaneMap:
-    """Distance from a point to the edge of the nearest drivable lane (all segments at once)."""
+    """Where a point lies among the drivable lanes (all lane segments at once): how far
+    beyond the nearest lane's edge, and whether it drives against every lane under it."""
 
     def __init__(self, network: TownNetwork):
-        starts, ends, half = [], [], []
+        starts, ends, half, internal = [], [], [], []
         for edge in network.net.getEdges(withInternal=True):
             for lane in edge.getLanes():
                 if not lane.allows("passenger"):
@@ -114,94 +129,162 @@ class LaneMap:
                 starts.append(shape[:-1])
                 ends.append(shape[1:])
                 half.append(np.full(len(shape) - 1, lane.getWidth() / 2.0))
+                internal.append(np.full(len(shape) - 1, edge.getID().startswith(":")))
         self.a, self.b = np.concatenate(starts), np.concatenate(ends)
-        self.half = np.concatenate(half)
+        self.half, self.internal = np.concatenate(half), np.concatenate(internal)
         self.ab = self.b - self.a
         self.len2 = np.maximum((self.ab**2).sum(1), 1e-9)
+        self.heading = np.arctan2(self.ab[:, 1], self.ab[:, 0])
+
+    def _beyond(self, x: float, y: float) -> np.ndarray:
+        """Metres beyond each segment's lane edge (<= 0 on that lane)."""
+        p = np.array([x, y])
+        t = np.clip(((p - self.a) * self.ab).sum(1) / self.len2, 0.0, 1.0)
+        return np.linalg.norm(self.a + t[:, None] * self.ab - p, axis=1) - self.half
 
     def outside(self, x: float, y: float) -> float:
         """Metres beyond the edge of the nearest drivable lane (<= 0 on a lane)."""
-        p = np.array([x, y])
-        t = np.clip(((p - self.a) * self.ab).sum(1) / self.len2, 0.0, 1.0)
-        d = np.linalg.norm(self.a + t[:, None] * self.ab - p, axis=1)
-        return float((d - self.half).min())
+        return float(self._beyond(x, y).min())
+
+    def against_traffic(self, x: float, y: float, yaw: float) -> bool:
+        """On a road lane (not in a junction) whose direction, like that of every other lane
+        under the point, is at least ``WRONG_WAY_DEG`` from ``yaw``: the wrong way."""
+        under = self._beyond(x, y) <= 0.0
+        if not under.any() or self.internal[under].any():
+            return False
+        off = np.abs((self.heading[under] - yaw + math.pi) % (2 * math.pi) - math.pi)
+        return bool((off >= math.radians(WRONG_WAY_DEG)).all())
 
 
-def tls_by_edge(network: TownNetwork) -> dict[str, str]:
-    """The traffic light that controls each signalised approach edge."""
-    out = {}
-    for tls in network.net.getTrafficLights():
-        for in_lane, _out, _index in tls.getConnections():
-            out[in_lane.getEdge().getID()] = tls.getID()
+@dataclass(frozen=True)
+class StopLine:
+    """A signalised approach's stop line: through ``stop`` (its rightmost lane's end),
+    across the approach direction ``yaw``, spanning ``lateral`` metres to the left."""
+
+    head: int  # the light head's uid
+    stop: tuple[float, float]
+    yaw: float
+    lateral: tuple[float, float]
+
+
+def stop_lines(network: TownNetwork) -> list[StopLine]:
+    """Every light head's stop line, reaching ``STOP_LINE_LANE_WIDTHS`` lane widths beyond
+    the centres of its approach's outer lanes (the leaderboard 2.0's line)."""
+    out = []
+    for head in network.lights:
+        lanes = [
+            ln for ln in network.net.getEdge(head.edge_id).getLanes() if ln.allows("passenger")
+        ]
+        widths = [ln.getWidth() for ln in sorted(lanes, key=lambda ln: ln.getIndex())]
+        left = sum(widths) - widths[0] / 2.0 - widths[-1] / 2.0  # outer lanes' centres apart
+        reach = (-STOP_LINE_LANE_WIDTHS * widths[0], left + STOP_LINE_LANE_WIDTHS * widths[-1])
+        out.append(StopLine(head.uid, (head.stop_x, head.stop_y), head.yaw, reach))
     return out
 
 
 class InfractionMonitor:
-    """Collisions, red lights and leaving the road, step by step."""
+    """The leaderboard's criteria, step by step: collisions, red lights, driving outside
+    the lanes or against traffic (``lit_modules/drive/infractions.py`` names the rules)."""
 
     def __init__(self, network: TownNetwork, lane_map: LaneMap):
         self.network, self.lanes = network, lane_map
-        self.tls = tls_by_edge(network)
+        self.stop_lines = stop_lines(network)
         self.infractions: list[Infraction] = []
-        self.hit: set[str] = set()
-        self.off_road = False
-        self.in_layout = False
+        self.last_hit: dict[str, float] = {}  # road user -> time of its last counted collision
+        self.hit_at: tuple[float, float] | None = None  # the last counted collision's place
+        self.last_red: int | None = None  # the light head last run
+        self.outside = self.wrong_way = self.in_layout = False
 
     def check(self, frame: Frame, prev: Frame | None, ego: Actor) -> bool:
-        """Record this step's infractions; True while the ego is off the road."""
-        t = frame.time
+        """Record this step's infractions; True while the ego is outside the lanes or
+        against traffic (the metres it advances then cost ``1 - p / 100``)."""
+        t, speed = frame.time, math.hypot(ego.vx, ego.vy)
+        if self.hit_at is not None and math.dist(self.hit_at, (ego.x, ego.y)) > COLLISION_RADIUS_M:
+            self.hit_at = None
         ego_box = box_corners(ego.x, ego.y, ego.yaw, ego.length, ego.width)
         for a in frame.actors:
-            if a.sumo_id in self.hit or (a.x - ego.x) ** 2 + (a.y - ego.y) ** 2 > 100.0:
+            if (a.x - ego.x) ** 2 + (a.y - ego.y) ** 2 > 100.0:
                 continue
             if boxes_overlap(ego_box, box_corners(a.x, a.y, a.yaw, a.length, a.width)):
-                self.hit.add(a.sumo_id)
-                self.infractions.append(Infraction(f"collision_{a.kind}", t, a.x, a.y, a.sumo_id))
-        if prev is not None and self._ran_red(prev, frame):
-            self.infractions.append(Infraction("red_light", t, ego.x, ego.y, prev.lane_id))
-        outside = self.lanes.outside(ego.x, ego.y)
-        layout = outside > LAYOUT_M
+                self._collide(f"collision_{a.kind}", t, ego, speed, a.sumo_id)
+        if prev is not None:
+            self._red_lights(prev, frame, ego)
+        beyond = self.lanes.outside(ego.x, ego.y)
+        layout = beyond > LAYOUT_M
         if layout and not self.in_layout:
-            self.infractions.append(Infraction("collision_layout", t, ego.x, ego.y))
+            self._collide("collision_layout", t, ego, speed, "")
         self.in_layout = layout
-        self.off_road = outside > OFF_ROAD_M
-        return self.off_road
+        outside = beyond > OUTSIDE_LANE_M
+        wrong = not outside and self.lanes.against_traffic(ego.x, ego.y, ego.yaw)
+        if outside and not self.outside:
+            self.infractions.append(Infraction("outside_lanes", t, ego.x, ego.y))
+        if wrong and not self.wrong_way:
+            self.infractions.append(Infraction("wrong_way", t, ego.x, ego.y))
+        self.outside, self.wrong_way = outside, wrong
+        return outside or wrong
 
-    def _ran_red(self, prev: Frame, frame: Frame) -> bool:
-        """Entering a junction from a signalised approach whose light was red."""
-        if prev.lane_id.startswith(":") or not frame.lane_id.startswith(":"):
-            return False
-        edge = prev.lane_id.rsplit("_", 1)[0]
-        tls = self.tls.get(edge)
-        head = self.network.head_for(tls, edge) if tls else None
-        return head is not None and prev.light_states.get(head.uid) == LightState.RED
+    def _collide(self, kind: str, t: float, ego: Actor, speed: float, other: str) -> None:
+        """A collision counts unless the ego stands still, the same road user was counted
+        less than ``COLLISION_REPEAT_S`` ago, or the ego is still within
+        ``COLLISION_RADIUS_M`` of the last counted one."""
+        if speed < COLLISION_MIN_MPS or self.hit_at is not None:
+            return
+        if other and t - self.last_hit.get(other, -math.inf) < COLLISION_REPEAT_S:
+            return
+        self.last_hit[other] = t
+        self.hit_at = (ego.x, ego.y)
+        self.infractions.append(Infraction(kind, t, ego.x, ego.y, other))
+
+    def _red_lights(self, prev: Frame, frame: Frame, ego: Actor) -> None:
+        """The ego's rear crossing, heading along the approach, the stop line of a light
+        that is red now; once per light until another light is run."""
+        c, s = math.cos(ego.yaw), math.sin(ego.yaw)
+        rear = (ego.x - c * ego.length / 2.0, ego.y - s * ego.length / 2.0)
+        pc, ps = math.cos(prev.ego.yaw), math.sin(prev.ego.yaw)
+        rear_prev = (prev.ego.x - pc * ego.length / 2.0, prev.ego.y - ps * ego.length / 2.0)
+        for line in self.stop_lines:
+            if math.dist(line.stop, rear) > RED_LIGHT_RADIUS_M or line.head == self.last_red:
+                continue
+            if frame.light_states.get(line.head) != LightState.RED:
+                continue
+            if math.cos(ego.yaw - line.yaw) <= 0.0:
+                continue
+            if crossed_stop_line(rear_prev, rear, line.stop, line.yaw, line.lateral):
+                self.last_red = line.head
+                self.infractions.append(
+                    Infraction("red_light", frame.time, ego.x, ego.y, str(line.head))
+                )
 
 
 @dataclass
 class _Tally:
     """What an episode has driven so far: route progress (plan index), the best of it, the
-    off-road part of it, the last time it moved on or waited at a red light."""
+    part of it outside the lanes or against traffic, the last time the ego moved or waited
+    at a red light."""
 
     path: list[tuple[float, float]] = field(default_factory=list)
     progress: int = 0
     best: int = 0
-    anchor: tuple[float, int] = (0.0, 0)
-    off_road_m: float = 0.0
+    moving_at: float = 0.0
+    outside_m: float = 0.0
     distance: float = 0.0
     step: int = 0
     elapsed: float = 0.0
 
     def account(
-        self, plan: np.ndarray, state: EgoState, off_road: bool, elapsed: float, at_red: bool
+        self, plan: np.ndarray, state: EgoState, outside: bool, elapsed: float, at_red: bool
     ) -> None:
         self.progress = _advance(plan, self.progress, state)
-        if self.progress > self.best and off_road:
-            self.off_road_m += self.progress - self.best
+        if self.progress > self.best and outside:
+            self.outside_m += self.progress - self.best
         self.best = max(self.best, self.progress)
         self.path.append((state.x, state.y))
         self.elapsed = elapsed
-        if self.best - self.anchor[1] >= BLOCKED_PROGRESS_M or at_red:
-            self.anchor = (elapsed, self.best)
+        if state.speed >= BLOCKED_MPS or at_red:
+            self.moving_at = elapsed
+
+    def blocked(self) -> bool:
+        return self.elapsed - self.moving_at >= BLOCKED_S
 
 
 @dataclass(frozen=True)
@@ -212,7 +295,7 @@ class DriveLimits:
     ``warm_frames`` history frames the model observes, and the policy is scored over
     ``length_m`` metres of the route from its handover (``start_frame + warm_frames``)."""
 
-    max_seconds: float | None = None  # default: twice the expert's time plus 20 s
+    max_seconds: float | None = None  # default: the route's length-based time limit
     warm_frames: int = 0  # frames SUMO drives before the policy (the model's history)
     start_frame: int = 0  # the first frame of a scenario (its history), replayed up to
     length_m: float | None = None  # route metres to drive from the start (None: to its end)
@@ -251,11 +334,9 @@ class ClosedLoopRunner(EpisodeRunner):
         scored = limits.handover if limits.start_frame else 0
         self.origin = _progress_of(self.plan, points[: scored + 1]) if scored else 0
         self.goal = _progress_of(self.plan, points)
-        expert_frames = len(points) - scored
         if limits.length_m is not None:
             self.goal = min(self.goal, self.origin + int(limits.length_m))
-            expert_frames = _frames_to(self.plan, points[scored:], self.origin, self.goal)
-        self.max_s = limits.max_seconds or 2.0 * expert_frames * STEP_S + 20.0
+        self.max_s = limits.max_seconds or route_time_limit(self.goal - self.origin)
         self.video: list[Image.Image] = []
 
     def run(self) -> RouteResult:  # type: ignore[override]
@@ -274,12 +355,7 @@ class ClosedLoopRunner(EpisodeRunner):
         state: EgoState | None = None
         prev = self._replay_prefix(planners)
         handover = self.limits.handover
-        tally = _Tally(
-            progress=self.origin,
-            best=self.origin,
-            anchor=(0.0, self.origin),
-            step=self.limits.start_frame,
-        )
+        tally = _Tally(progress=self.origin, best=self.origin, step=self.limits.start_frame)
         t0 = libsumo.simulation.getTime()
         while True:
             frame = self.record()
@@ -329,7 +405,7 @@ class ClosedLoopRunner(EpisodeRunner):
             return "completed"
         if np.hypot(*(self.plan[tally.progress] - (state.x, state.y))) > ROUTE_DEVIATION_M:
             return "route_deviation"
-        if tally.elapsed - tally.anchor[0] >= BLOCKED_S:
+        if tally.blocked():
             return "blocked"
         if tally.elapsed >= self.max_s:
             return "timeout"
@@ -337,21 +413,20 @@ class ClosedLoopRunner(EpisodeRunner):
 
     def _result(self, ending: str, tally: _Tally, infractions: list) -> RouteResult:
         driven = self.goal if ending == "completed" else min(tally.best, self.goal)
-        completion = (
-            100.0
-            * max(0.0, driven - self.origin - tally.off_road_m)
-            / max(self.goal - self.origin, 1.0)
-        )
+        advanced = max(0.0, driven - self.origin)
+        completion = 100.0 * advanced / max(self.goal - self.origin, 1.0)
+        outside_pct = 100.0 * min(tally.outside_m, advanced) / advanced if advanced else 0.0
         return RouteResult(
             route="",
             ending=ending,
             completion=round(completion, 3),
-            penalty=penalty(infractions),
-            score=round(driving_score(completion, infractions), 3),
+            penalty=penalty(infractions, outside_pct),
+            score=round(driving_score(completion, infractions, outside_pct), 3),
             infractions=infractions,
             duration_s=round(tally.elapsed, 2),
             distance_m=round(tally.distance, 2),
-            off_road_m=round(tally.off_road_m, 2),
+            outside_lanes_m=round(tally.outside_m, 2),
+            outside_lanes_pct=round(outside_pct, 3),
             steps=tally.step - self.limits.start_frame,
             path=np.asarray(tally.path),
             video=self.video,
@@ -416,16 +491,6 @@ def _progress_of(plan: np.ndarray, points: list[tuple[float, float]]) -> int:
     for x, y in points:
         progress = _advance(plan, progress, EgoState(x, y, 0.0, 0.0))
     return progress
-
-
-def _frames_to(plan: np.ndarray, points: list[tuple[float, float]], origin: int, goal: int) -> int:
-    """How many of ``points`` (the logged expert from a start) it takes to reach ``goal``."""
-    progress = origin
-    for i, (x, y) in enumerate(points):
-        progress = _advance(plan, progress, EgoState(x, y, 0.0, 0.0))
-        if progress >= goal - COMPLETION_MARGIN_M:
-            return i + 1
-    return len(points)
 
 
 def _waiting_at_red(frame: Frame) -> bool:
