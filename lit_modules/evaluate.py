@@ -34,13 +34,14 @@ from lit_modules.provenance import provenance
 from lit_modules.records import (
     DYN_COLUMNS,
     DYN_CV_COLUMNS,
-    EVALUATION_LOG,
+    EVALUATION_KEY,
     NEAR_ACTORS_M,
     OWN_HITS,
     SELECTOR_COUNTS,
     SLOT_SPREADS,
     STUDENT_COLUMNS,
     TAG_COLUMNS,
+    append_missing_ledger_lines,
     record_schema,
     records_name,
 )
@@ -182,29 +183,29 @@ def evaluate(
             target.with_name(target.name.replace(".parquet", ".diagnostics.json")),
             json.dumps({"config": cfg.config_id, "seed": seed, "split": split, **values}, indent=2),
         )
-    _write(target, pa.table(rows, schema=record_schema()), cfg, entry, run_cfg, ckpt, split)
-    _log_evaluation(out_dir, target, cfg.config_id, seed, split, ckpt)
-    return target
-
-
-def _log_evaluation(out_dir: Path, target: Path, cid: str, seed: int, split: str, ckpt) -> None:
-    """Append the evaluation to the folder's ledger, so "the test split was evaluated once"
-    can be audited after the fact (one line per records file written)."""
+    # The ledger line travels inside the records and is appended after their rename, so
+    # "the test split was evaluated once" can be audited after the fact, even after a kill.
     line = {
         "records": target.name,
-        "config": cid,
+        "config": cfg.config_id,
         "seed": seed,
         "split": split,
         "checkpoint": str(ckpt) if ckpt else "",
         "time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
-    with open(out_dir / EVALUATION_LOG, "a") as log:
-        log.write(json.dumps(line) + "\n")
+    table = pa.table(rows, schema=record_schema())
+    _write(target, table, cfg, entry, run_cfg, ckpt, split, line)
+    append_missing_ledger_lines(out_dir)
+    return target
 
 
-def _write(target: Path, table: pa.Table, cfg, entry: dict, run_cfg: dict, ckpt, split) -> None:
-    """The records with the model config, run config and both provenances, atomically."""
+def _write(
+    target: Path, table: pa.Table, cfg, entry: dict, run_cfg: dict, ckpt, split, line: dict
+) -> None:
+    """The records with the model config, run config, both provenances and their ledger
+    line, atomically."""
     meta = {
+        EVALUATION_KEY: json.dumps(line),
         "model_config": json.dumps(cfg.to_dict()),
         "run_config": entry.get("run_config")
         if isinstance(entry.get("run_config"), str)

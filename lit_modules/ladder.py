@@ -49,7 +49,7 @@ from lit_modules.presets import (
     config_path,
     recipe_path,
 )
-from lit_modules.records import records_name
+from lit_modules.records import append_missing_ledger_lines, records_name
 
 REFERENCES = ("sim_state", "sim_state_ru", "ego_status", "const_vel")
 # The rows that answer the paper's question, with the references they are read against:
@@ -202,6 +202,8 @@ class Ladder:
             if rc.returncode != 0:
                 self.status[(cid, seed)] = f"evaluation failed: {rc.stderr.strip()[-300:]}"
                 return None
+        else:  # evaluated before an interruption: its ledger line may not have landed
+            append_missing_ledger_lines(self.records)
         import pyarrow.parquet as pq
 
         fde = pq.read_table(target, columns=["fde"]).column("fde").to_numpy()

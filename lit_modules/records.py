@@ -3,7 +3,12 @@
 
 from __future__ import annotations
 
+import json
+import os
+from pathlib import Path
+
 import pyarrow as pa
+import pyarrow.parquet as pq
 
 from datamodules.constants import TAGS, T
 
@@ -25,8 +30,36 @@ STUDENT_COLUMNS = (
     *SLOT_SPREADS,
 )
 NEAR_ACTORS_M = 20.0
-# The records folder's append-only ledger: one JSON line per records file written.
+# The records folder's append-only ledger: one JSON line per records file written. Each
+# records file carries its own line in its metadata, so the two always end up together.
 EVALUATION_LOG = "evaluations.jsonl"
+EVALUATION_KEY = "evaluation"
+
+
+def append_missing_ledger_lines(folder: Path) -> int:
+    """Append to ``folder``'s ledger the line of every records file that is not in it yet
+    (a process killed between the records' rename and its append); how many."""
+    ledger = Path(folder) / EVALUATION_LOG
+    seen = set()
+    if ledger.exists():
+        for line in ledger.read_text().splitlines():
+            if line.strip():
+                entry = json.loads(line)
+                seen.add((entry["records"], entry["time"]))
+    missing = []
+    for path in sorted(Path(folder).glob("*.parquet")):
+        raw = (pq.read_schema(path).metadata or {}).get(EVALUATION_KEY.encode())
+        if raw is None:  # written before records carried their ledger line
+            continue
+        entry = json.loads(raw)
+        if (entry["records"], entry["time"]) not in seen:
+            missing.append(entry)
+    if missing:
+        with open(ledger, "a") as log:
+            log.writelines(json.dumps(e) + "\n" for e in missing)
+            log.flush()
+            os.fsync(log.fileno())
+    return len(missing)
 
 
 def records_name(config_id: str, seed: int, split: str) -> str:

@@ -31,7 +31,7 @@ from datamodules.files import atomic_directory
 from lit_modules.drive import SUITES
 from lit_modules.ladder import DONE
 from lit_modules.presets import TEACHER_FILE
-from lit_modules.records import EVALUATION_LOG
+from lit_modules.records import EVALUATION_LOG, append_missing_ledger_lines
 from reports.analysis import analyze, write_results
 
 KEPT = ("recipe.md", "probe.json")  # hand-written files of the output folder that publishing keeps
@@ -78,6 +78,7 @@ def copy_records(src: Path, dst: Path) -> int:
         n += 1
     if (src / EVALUATION_LOG).exists():
         shutil.copy2(src / EVALUATION_LOG, dst / EVALUATION_LOG)
+    append_missing_ledger_lines(dst)  # the lines of records whose writer was killed
     return n
 
 

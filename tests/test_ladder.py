@@ -154,6 +154,32 @@ def test_records_schema_and_test_once(ladder, tmp_path, capsys):
     assert "has parameters" in capsys.readouterr().err
 
 
+def test_records_and_their_ledger_lines_end_up_together(ladder, tmp_path):
+    """A kill between a records file's rename and its ledger append: the records carry
+    their line, and the next command in the folder appends it, with its own time."""
+    import shutil
+
+    from lit_modules.records import EVALUATION_LOG, append_missing_ledger_lines
+
+    _, out, rc = ladder
+    assert rc == 0
+    folder = tmp_path / "records"
+    shutil.copytree(out / "records", folder)
+    lines = (folder / EVALUATION_LOG).read_text().splitlines()
+    assert len(lines) == len(list(folder.glob("*_test.parquet"))) == 8
+    assert append_missing_ledger_lines(folder) == 0
+    (folder / EVALUATION_LOG).write_text("\n".join(lines[:-3]) + "\n")  # three lines lost
+    assert append_missing_ledger_lines(folder) == 3
+    healed = (folder / EVALUATION_LOG).read_text().splitlines()
+    assert sorted(healed) == sorted(lines) and append_missing_ledger_lines(folder) == 0
+    (folder / EVALUATION_LOG).unlink()
+    assert append_missing_ledger_lines(folder) == 8
+    entries = [json.loads(x) for x in (folder / EVALUATION_LOG).read_text().splitlines()]
+    assert {(e["config"], e["seed"], e["split"]) for e in entries} == {
+        (c, s, "test") for c in CONFIGS for s in (0, 1)
+    }
+
+
 def test_teacher_export_equals_the_teachers_own_predictions(ladder):
     import numpy as np
     import torch
