@@ -1,7 +1,10 @@
-"""Atomic writes: an output is complete or absent, never half-written."""
+"""Atomic writes: an output is complete or absent, never half-written, and on disk (fsynced)
+before it takes its name."""
 
 from __future__ import annotations
 
+import ctypes
+import errno
 import fcntl
 import hashlib
 import os
@@ -22,21 +25,53 @@ def atomic_write_text(path: Path, text: str) -> None:
     atomic_write(path, lambda tmp: tmp.write_text(text))
 
 
+def fsync_path(path: Path) -> None:
+    """Flush a file's (or a folder's entries') data to the disk."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
 def atomic_write(path: Path, write: Callable[[Path], object]) -> None:
-    """Call ``write(tmp)`` on a temporary sibling, then rename it over ``path``."""
+    """Call ``write(tmp)`` on a temporary sibling, flush it to disk, then rename it over
+    ``path`` (and flush the folder, so the new name survives a power cut too)."""
     path = Path(path)
     tmp = temp_sibling(path)
     try:
         write(tmp)
+        fsync_path(tmp)
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+    fsync_path(path.parent)
+
+
+_AT_FDCWD, _RENAME_EXCHANGE = -100, 2
+
+
+def exchange(a: Path, b: Path) -> bool:
+    """Swap two existing paths in one step (Linux ``renameat2(RENAME_EXCHANGE)``), so that
+    neither name is ever missing; ``False`` where the system or filesystem cannot."""
+    try:
+        renameat2 = ctypes.CDLL(None, use_errno=True).renameat2
+    except (OSError, AttributeError):
+        return False
+    if renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.EOPNOTSUPP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
 
 
 @contextmanager
 def atomic_directory(path: Path):
-    """Yield an empty temporary folder; on success it replaces ``path`` in one rename."""
+    """Yield an empty temporary folder; on success it takes ``path``'s place, flushed to
+    disk, in one step where the system can swap two folders (never a moment without
+    ``path``), else in two renames."""
     path = Path(path)
     tmp = temp_sibling(path)
     shutil.rmtree(tmp, ignore_errors=True)
@@ -46,12 +81,20 @@ def atomic_directory(path: Path):
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    old = temp_sibling(path) if path.exists() else None
-    if old is not None:
-        path.rename(old)  # readers holding the old files keep them until they close them
-    tmp.rename(path)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+    for folder, _dirs, files in os.walk(tmp):
+        for name in files:
+            fsync_path(Path(folder) / name)
+        fsync_path(Path(folder))
+    if path.exists() and exchange(tmp, path):
+        shutil.rmtree(tmp, ignore_errors=True)  # now the old folder
+    else:
+        old = temp_sibling(path) if path.exists() else None
+        if old is not None:
+            path.rename(old)  # readers holding the old files keep them until they close them
+        tmp.rename(path)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    fsync_path(path.parent)
 
 
 @contextmanager
