@@ -9,6 +9,8 @@ import fcntl
 import hashlib
 import os
 import shutil
+import sys
+import threading
 import uuid
 from collections.abc import Callable
 from contextlib import contextmanager
@@ -117,3 +119,49 @@ def file_sha256(path: Path) -> str:
         for chunk in iter(lambda: f.read(1 << 20), b""):
             digest.update(chunk)
     return digest.hexdigest()
+
+
+LOCK_NAME = ".ru-sidecar.lock"
+_held = threading.local()  # the output locks this thread holds: {lock path: depth}
+
+
+@contextmanager
+def output_lock(folder: Path, what: str):
+    """Hold ``folder``'s lock while ``what`` (a command) writes there: a second command on
+    the same folder says whom it waits for and waits, so neither deletes or overwrites
+    the other's work. Reentrant within a thread (``prepare`` calls the builders)."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = str((folder / LOCK_NAME).resolve())
+    held = _held.__dict__.setdefault("locks", {})
+    if held.get(path):
+        held[path] += 1
+        try:
+            yield
+        finally:
+            held[path] -= 1
+        return
+    with os.fdopen(os.open(path, os.O_RDWR | os.O_CREAT, 0o644), "r+") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = handle.read().strip() or "another process"
+            print(
+                f"{what}: waiting for {holder}, which is writing {folder}",
+                file=sys.stderr,
+                flush=True,
+            )
+            fcntl.flock(handle, fcntl.LOCK_EX)
+        handle.seek(0)
+        handle.truncate()
+        handle.write(f"pid {os.getpid()} ({what})")
+        handle.flush()
+        held[path] = 1
+        try:
+            yield
+        finally:
+            held.pop(path, None)
+            handle.seek(0)
+            handle.truncate()
+            handle.flush()
+            fcntl.flock(handle, fcntl.LOCK_UN)

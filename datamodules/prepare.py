@@ -15,15 +15,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from datamodules.errors import DataError
-from datamodules.files import exclusive_lock
+from datamodules.files import output_lock
 from datamodules.frame_cache.build import build_frame_cache, failed_routes
 from datamodules.frame_cache.store import CacheKey, cache_status
 from datamodules.lmdrive.reader import INDEX_FILE, Route, RouteInfo, list_routes
 from datamodules.parallel import Engine
 from datamodules.sidecar.build import SUMMARY_FILE, build_labels
 from datamodules.sidecar.generator import label_dir, label_status, unreadable_label_array
-
-LOCK_FILE = ".prepare.lock"
 
 
 @dataclass(frozen=True)
@@ -107,7 +105,7 @@ def prepare(prep: Preparation) -> None:
     """Generate (an embedded preset, when the root holds no dataset), then build what is
     missing or out of date: labels (when allowed) and the frame cache (when used). One
     process at a time per dataset: the others wait, then find everything up to date."""
-    with exclusive_lock((prep.cache_root or prep.labels_root or prep.root) / LOCK_FILE):
+    with output_lock(prep.cache_root or prep.labels_root or prep.root, "prepare"):
         _prepare(prep)
 
 

@@ -55,3 +55,64 @@ def test_a_replaced_folder_is_never_missing_and_a_failed_one_changes_nothing(tmp
         reader.join()
     assert (target / "v").read_text() == "199" and not missing
     assert sorted(p.name for p in tmp_path.iterdir()) == ["published"]
+
+
+HOLDER = """
+import sys, time
+from datamodules.files import output_lock
+with output_lock(sys.argv[1], "test holder"):
+    print("held", flush=True)
+    time.sleep(float(sys.argv[2]))
+    print("released", time.time(), flush=True)
+"""
+
+
+def test_one_thread_reenters_its_lock_and_another_thread_waits(tmp_path):
+    import time
+
+    from datamodules.files import output_lock
+
+    order = []
+    with output_lock(tmp_path, "outer"), output_lock(tmp_path, "inner"):  # no deadlock
+
+        def second():
+            with output_lock(tmp_path, "second"):
+                order.append(("second", time.monotonic()))
+
+        other = threading.Thread(target=second)
+        other.start()
+        time.sleep(0.5)
+        order.append(("first done", time.monotonic()))
+    other.join(timeout=10)
+    assert [name for name, _ in order] == ["first done", "second"]
+
+
+def test_a_second_command_on_a_dataset_waits_for_the_first_and_names_it(tmp_path):
+    """``build-labels`` started while another process holds the dataset's lock says whom
+    it waits for, writes nothing until that process is done, then completes."""
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    from tests.lmdrive_fixture import labelled_dataset
+
+    root = labelled_dataset(tmp_path / "data", n=3)
+    repo = Path(__file__).resolve().parent.parent
+    holder = subprocess.Popen(
+        [sys.executable, "-c", HOLDER, str(root), "4"],
+        cwd=repo,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    assert holder.stdout.readline().strip() == "held"
+    start = time.time()
+    cmd = [sys.executable, "-m", "datamodules", "build-labels", str(root), "--force"]
+    second = subprocess.run(cmd, cwd=repo, capture_output=True, text=True, timeout=300)
+    released = float(holder.stdout.readline().split()[1])
+    holder.wait(timeout=30)
+    assert second.returncode == 0, second.stderr[-2000:]
+    assert f"build-labels: waiting for pid {holder.pid} (test holder)" in second.stderr
+    assert released - start > 2.0
+    labels = [p for p in root.rglob("*") if p.is_file() and p.stat().st_mtime >= start]
+    assert labels and min(p.stat().st_mtime for p in labels) >= released - 0.05

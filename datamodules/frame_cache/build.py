@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from datamodules.errors import DataError
-from datamodules.files import atomic_write_text
+from datamodules.files import atomic_write_text, output_lock
 from datamodules.frame_cache.store import CacheKey, build_route_cache, cache_status
 from datamodules.lmdrive.reader import RouteInfo, list_routes
 from datamodules.parallel import Engine
@@ -54,7 +54,8 @@ def build_frame_cache(
     if cache_root is not None:
         cache_root.mkdir(parents=True, exist_ok=True)
     jobs = [CacheJob(info, key, cache_root, force) for info in list_routes(root)]
-    results, seconds = run_route_builds(_run, jobs, engine, f"cache {key.name}", progress)
+    with output_lock(cache_root or root, "cache"):
+        results, seconds = run_route_builds(_run, jobs, engine, f"cache {key.name}", progress)
     w, h = key.image_size
     common = build_summary(results, seconds, engine, "frames_cached")
     summary = {

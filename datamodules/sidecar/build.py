@@ -20,7 +20,7 @@ from pathlib import Path
 
 from datamodules.constants import generator_hash
 from datamodules.errors import DataError
-from datamodules.files import atomic_write_text
+from datamodules.files import atomic_write_text, output_lock
 from datamodules.lmdrive.reader import RouteInfo, list_routes
 from datamodules.parallel import Engine
 from datamodules.route_builds import build_route, build_summary, run_route_builds
@@ -62,7 +62,8 @@ def build_labels(
     if labels_root is not None:
         labels_root.mkdir(parents=True, exist_ok=True)
     jobs = [LabelJob(info, labels_root, force) for info in routes]
-    results, seconds = run_route_builds(_run, jobs, engine, "build-labels", progress)
+    with output_lock(labels_root or root, "build-labels"):
+        results, seconds = run_route_builds(_run, jobs, engine, "build-labels", progress)
     # Generator statistics over every labelled route, including those skipped as up to date.
     stats = Counter()
     for info in routes:

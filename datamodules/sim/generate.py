@@ -21,7 +21,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from datamodules.constants import CLASSES
-from datamodules.files import atomic_write_text
+from datamodules.files import atomic_write_text, output_lock
 from datamodules.lmdrive.conventions import (
     ACTOR_RADIUS_M,
     CYCLIST_RULE,
@@ -421,8 +421,6 @@ def generate(
     there). A route is a function of (seed, index, preset) only: every engine writes the
     same bytes. A route also in one of the ``exclude`` datasets is re-drawn (the next
     attempt), so the output shares no route with them."""
-    from tqdm import tqdm
-
     from datamodules.errors import DataError
     from datamodules.sim.renderer import create_context
 
@@ -438,6 +436,19 @@ def generate(
     for name in preset.towns:
         TownNetwork(build_town(get_town(name)))
     _check_output(out)
+    with output_lock(out, "sim generate"):
+        return _generate_locked(out, preset, seed, engine, progress, exclude)
+
+
+def _generate_locked(
+    out: Path, preset: DatasetPreset, seed: int, engine, progress: bool, exclude: tuple
+) -> dict:
+    """:func:`generate` holding the output folder's lock: the partial routes it cleans up
+    can only be its own or a dead process's."""
+    from tqdm import tqdm
+
+    from datamodules.errors import DataError
+
     _clean_partial(out)
     excluded = excluded_fingerprints(exclude)
     jobs = [RouteJob(i, seed, preset, out, frozenset(excluded)) for i in range(preset.routes)]
