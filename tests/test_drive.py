@@ -138,6 +138,13 @@ def test_a_red_light_is_run_when_the_rear_crosses_the_stop_line_once_per_light(g
     assert drive(red, [-0.5, 0.5], LightState.RED) == ["red_light"]
     assert drive(InfractionMonitor(network, lanes), [-1.0, 1.0], LightState.GREEN) == []
     assert drive(InfractionMonitor(network, lanes), [-1.0, 1.0], LightState.YELLOW) == []
+    # A green arrow for the ego's own link (SUMO's next light while the front was on the
+    # approach) while the head shows the straight-through red: no infraction.
+    arrow = InfractionMonitor(network, lanes)
+    approach = _frame(ego_with_rear_at(-5.0), [], lights={head.uid: LightState.GREEN})
+    approach.next_light = (head.uid, 0.4, LightState.GREEN)
+    arrow.check(approach, None, approach.ego)
+    assert drive(arrow, [-1.0, 1.0], LightState.RED) == []
     backwards = head.yaw + math.pi  # rear and heading reversed: leaving the junction
     assert drive(InfractionMonitor(network, lanes), [-1.0, 1.0], LightState.RED, backwards) == []
     assert line.lateral[0] == pytest.approx(-0.6 * 3.2, abs=0.5) and line.lateral[1] > 0

@@ -193,12 +193,17 @@ class InfractionMonitor:
         self.last_hit: dict[str, float] = {}  # road user -> time of its last counted collision
         self.hit_at: tuple[float, float] | None = None  # the last counted collision's place
         self.last_red: int | None = None  # the light head last run
+        # While the front is on an approach SUMO reports the ego's own signal link; its last
+        # state there is the light the rear's crossing is judged by.
+        self.link: dict[int, LightState] = {}
         self.outside = self.wrong_way = self.in_layout = False
 
     def check(self, frame: Frame, prev: Frame | None, ego: Actor) -> bool:
         """Record this step's infractions; True while the ego is outside the lanes or
         against traffic (the metres it advances then cost ``1 - p / 100``)."""
         t, speed = frame.time, math.hypot(ego.vx, ego.vy)
+        if frame.next_light is not None:
+            self.link[frame.next_light[0]] = frame.next_light[2]
         if self.hit_at is not None and math.dist(self.hit_at, (ego.x, ego.y)) > COLLISION_RADIUS_M:
             self.hit_at = None
         ego_box = box_corners(ego.x, ego.y, ego.yaw, ego.length, ego.width)
@@ -237,7 +242,8 @@ class InfractionMonitor:
 
     def _red_lights(self, prev: Frame, frame: Frame, ego: Actor) -> None:
         """The ego's rear crossing, heading along the approach, the stop line of a light
-        that is red now; once per light until another light is run."""
+        that is red for the ego's own link (as SUMO last reported it while the front was on
+        the approach; the head's state otherwise); once per light until another is run."""
         c, s = math.cos(ego.yaw), math.sin(ego.yaw)
         rear = (ego.x - c * ego.length / 2.0, ego.y - s * ego.length / 2.0)
         pc, ps = math.cos(prev.ego.yaw), math.sin(prev.ego.yaw)
@@ -245,7 +251,7 @@ class InfractionMonitor:
         for line in self.stop_lines:
             if math.dist(line.stop, rear) > RED_LIGHT_RADIUS_M or line.head == self.last_red:
                 continue
-            if frame.light_states.get(line.head) != LightState.RED:
+            if self.link.get(line.head, frame.light_states.get(line.head)) != LightState.RED:
                 continue
             if math.cos(ego.yaw - line.yaw) <= 0.0:
                 continue
