@@ -21,6 +21,7 @@ from lit_modules.drive.control import (
     MAX_ACCEL,
     MAX_BRAKE_DECEL,
     PID,
+    TURN_WINDOW,
     Control,
     EgoState,
     WaypointController,
@@ -43,13 +44,14 @@ def test_pid_and_controller_by_hand():
     assert pid.step(1.0) == pytest.approx(1.0 + 2.0 * 0.5 + 0.0)
     straight = np.stack([2.0 * np.arange(1, 7), np.zeros(6)], axis=1)  # 2 m per 0.5 s
     c = WaypointController().step(straight, speed=0.0)
-    # desired 4 m/s; speed error clipped to 0.25: 5*0.25 + 0.5*0.25/40 + 1*0.25 > 0.75
+    # desired 4 m/s; speed error clipped to 0.25: 5*0.25 + 0.5*0.25/10 + 1*0.25 > 0.75
     assert c.desired_speed == pytest.approx(4.0) and c.throttle == 0.75 and not c.brake
     assert c.steer == 0.0  # no steering at standstill
     left = np.array([[2.0, 2.0], [2.0, 2.0]] + [[2.0, 2.0]] * 4)
     c = WaypointController().step(left, speed=5.0)
-    # aim (2, 2): 45 degrees / 90 = 0.5 -> 1.25*0.5 + 0.75*0.5/40 + 0.3*0.5
-    assert c.steer == pytest.approx(0.625 + 0.009375 + 0.15) and c.brake  # 0 m/s desired
+    # aim (2, 2): 45 degrees / 90 = 0.5 -> 1.25*0.5 + 0.75*0.5/10 (1 s at 10 Hz) + 0.3*0.5
+    assert TURN_WINDOW == 10
+    assert c.steer == pytest.approx(0.625 + 0.0375 + 0.15) and c.brake  # 0 m/s desired
     fast = WaypointController().step(straight, speed=4.5)  # 4.5 > 1.1 * 4
     assert fast.brake and fast.throttle == 0.0
 

@@ -4,8 +4,10 @@ TCP and LMDrive, and a kinematic bicycle model that integrates its commands.
 Waypoints are in the ego frame (x forward, y left, metres), 0.5 s apart, the first 0.5 s
 ahead. The controller aims at the midpoint of the first two waypoints (lateral) and drives
 at the speed their spacing implies (longitudinal), braking when that speed is below
-``BRAKE_SPEED`` or the ego is ``BRAKE_RATIO`` times faster. Its constants are
-TransFuser's (``team_code/config.py``), shared by TCP and LMDrive's PID agents.
+``BRAKE_SPEED`` or the ego is ``BRAKE_RATIO`` times faster. Its gains and thresholds are
+TransFuser's (2022 release, ``team_code_transfuser/config.py``); TCP and LMDrive use
+variants of it (TCP: lateral gain 0.75 and an aim point about 4 m ahead; LMDrive: a
+0.1 m/s brake threshold and a 0.35 m/s clip).
 """
 
 from __future__ import annotations
@@ -20,8 +22,15 @@ from datamodules.constants import WAYPOINT_STEP_S
 from datamodules.sim.writer import WHEELBASE_M
 
 # Lateral PID on the aim angle (degrees / 90), longitudinal PID on the speed error (m/s).
-TURN_KP, TURN_KI, TURN_KD, TURN_WINDOW = 1.25, 0.75, 0.3, 40
-SPEED_KP, SPEED_KI, SPEED_KD, SPEED_WINDOW = 5.0, 0.5, 1.0, 40
+# The integral windows hold 1 s of errors, as TransFuser's 20 steps do at its 20 Hz: this
+# loop runs at 10 Hz, where 40 steps (4 s) let the integral swing the ego wide out of
+# every turn (the logged expert's waypoints, first 12 test routes of mini: driving score
+# 91.8 and scenario success 30/35 with 40 steps, 95.8 and 33/35 with 10).
+CONTROL_HZ = 10
+INTEGRAL_S = 1.0
+TURN_KP, TURN_KI, TURN_KD = 1.25, 0.75, 0.3
+SPEED_KP, SPEED_KI, SPEED_KD = 5.0, 0.5, 1.0
+TURN_WINDOW = SPEED_WINDOW = round(INTEGRAL_S * CONTROL_HZ)
 MAX_THROTTLE = 0.75
 BRAKE_SPEED = 0.4  # m/s: a desired speed below this is a stop
 BRAKE_RATIO = 1.1  # brake when faster than this multiple of the desired speed
