@@ -165,3 +165,27 @@ def output_lock(folder: Path, what: str):
             handle.truncate()
             handle.flush()
             fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def reserve(path: Path, fix: str, shown: Path | None = None) -> None:
+    """Allocate a (memory-mapped, still sparse) file's blocks now: a full disk is then a
+    clear error naming the file (``shown``: the name it is being written for) and the space
+    it needs, not a SIGBUS at some later write."""
+    from datamodules.errors import DataError
+
+    size = os.path.getsize(path)
+    fd = os.open(path, os.O_RDWR)
+    try:
+        os.posix_fallocate(fd, 0, size)
+    except OSError as exc:
+        if exc.errno not in (errno.ENOSPC, errno.EDQUOT):
+            raise
+        free = shutil.disk_usage(Path(path).parent).free
+        raise DataError(
+            f"no space left on its disk: it needs {size / 1e6:.1f} MB, {free / 1e6:.1f} MB "
+            "are free",
+            fix,
+            shown or path,
+        ) from None
+    finally:
+        os.close(fd)

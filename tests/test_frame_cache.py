@@ -162,3 +162,46 @@ def test_cache_cli(dataset, tmp_path):
         text=True,
     )
     assert bad.returncode == 2 and "expected WxH" in bad.stderr
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 2 MB tmpfs (root only; skipped where it cannot be mounted)."""
+    mount = tmp_path / "small"
+    mount.mkdir()
+    made = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(mount)], capture_output=True
+    )
+    if made.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {made.stderr.decode().strip()}")
+    try:
+        yield mount
+    finally:
+        subprocess.run(["umount", str(mount)], check=True)
+
+
+def test_a_full_disk_names_the_file_and_the_space_and_keeps_the_earlier_cache(tmp_path, small_disk):
+    """The cache built onto a disk too small for it: each route that does not fit fails
+    with the path and the space it needs (not a SIGBUS), nothing temporary is left, and the
+    cache already there is untouched."""
+    root = labelled_dataset(tmp_path / "data", n=3)
+    small = CacheKey(image_size=(16, 12))
+    assert build_frame_cache(root, small, cache_root=small_disk, progress=False)["status"] == {
+        "built": 3
+    }
+    before = {p: p.read_bytes() for p in small_disk.rglob("*") if p.is_file()}
+    cmd = [sys.executable, "-m", "datamodules", "cache", str(root), "--image-size", "64x48"]
+    run = subprocess.run(
+        [*cmd, "--cache-dir", str(small_disk)], capture_output=True, text=True, timeout=300
+    )
+    assert run.returncode == 1, run.stderr[-2000:]
+    summary = json.loads(run.stdout)
+    assert summary["status"].get("failed", 0) >= 1
+    big = CacheKey(image_size=(64, 48))
+    for failed in summary["failed_routes"]:
+        shard = cache_dir(root / failed["route"], big, small_disk) / store.FRAMES
+        assert failed["error"].startswith(f"{shard}: no space left on its disk: it needs ")
+        assert "MB are free" in failed["error"] and "fix: " in failed["error"]
+        assert not shard.parent.exists()
+    assert not [p for p in small_disk.rglob(".*") if p.name != ".ru-sidecar.lock"]
+    assert all(p.read_bytes() == data for p, data in before.items())

@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from datamodules.files import atomic_directory
-from datamodules.frame_cache.store import FRAME_OK, HEADER, CacheKey, RouteFrames
+from datamodules.files import atomic_directory, reserve
+from datamodules.frame_cache.store import FRAME_OK, HEADER, SPACE_FIX, CacheKey, RouteFrames
 from datamodules.lmdrive.reader import Route
 from datamodules.sidecar.generator import header_identity, read_header, route_fingerprint
 
@@ -56,7 +56,8 @@ def build_route_features(
     frames = RouteFrames(frames_dir)
     pixels = frames.frames
     n = len(pixels)
-    with atomic_directory(features_dir(frames_dir, name)) as tmp:
+    target = features_dir(frames_dir, name)
+    with atomic_directory(target) as tmp:
         out = None
         for start in range(0, n, chunk):
             f = compute(np.array(pixels[start : start + chunk]))  # a writable copy
@@ -64,6 +65,7 @@ def build_route_features(
                 out = np.lib.format.open_memmap(
                     tmp / FEATURES, mode="w+", dtype=np.float32, shape=(n, *f.shape[1:])
                 )
+                reserve(tmp / FEATURES, SPACE_FIX, target / FEATURES)
             out[start : start + len(f)] = f
         out.flush()
         shape = list(out.shape)

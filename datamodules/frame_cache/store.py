@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from datamodules.errors import DataError
-from datamodules.files import atomic_directory
+from datamodules.files import atomic_directory, reserve
 from datamodules.images import frame_views_at, read_jpeg
 from datamodules.lmdrive.conventions import VIEWS
 from datamodules.lmdrive.reader import Route
@@ -33,6 +33,9 @@ from datamodules.sidecar.generator import (
 
 CACHE_DIR = "frame_cache"
 FRAMES = "frames.npy"
+SPACE_FIX = (
+    "free space on that disk or build the cache on a larger one (data.cache_dir, --cache-dir)"
+)
 FRAME_OK = "frame_ok.npy"
 HEADER = "header.json"
 CACHE_VERSION = 1
@@ -102,10 +105,12 @@ def build_route_cache(route: Route, key: CacheKey, cache_root: Path | None = Non
     n = route.num_frames
     ok = np.ones(n, dtype=bool)
     bad: list[str] = []
-    with atomic_directory(cache_dir(route.path, key, cache_root)) as tmp:
+    target = cache_dir(route.path, key, cache_root)
+    with atomic_directory(target) as tmp:
         frames = np.lib.format.open_memmap(
             tmp / FRAMES, mode="w+", dtype=np.uint8, shape=key.shape(n)
         )
+        reserve(tmp / FRAMES, SPACE_FIX, target / FRAMES)
         for t in range(n):
             try:
                 if not frame_files_ok(route, t):
