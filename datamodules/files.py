@@ -6,8 +6,10 @@ from __future__ import annotations
 import ctypes
 import errno
 import fcntl
+import glob
 import hashlib
 import os
+import re
 import shutil
 import sys
 import threading
@@ -21,6 +23,36 @@ def temp_sibling(path: Path) -> Path:
     """A hidden name beside ``path``: same filesystem, so the final rename is atomic; unique per
     call, so two processes writing the same output never share (or delete) a temporary."""
     return path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+
+
+_TEMPORARY = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)\.[0-9a-f]{8}\.tmp$")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
+def remove_stale_temporaries(path: Path) -> list[Path]:
+    """Remove the temporaries that interrupted atomic writes of ``path`` left beside it
+    (their process is gone); those of live writers stay. Returns what was removed."""
+    path = Path(path)
+    removed = []
+    for tmp in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
+        m = _TEMPORARY.match(tmp.name)
+        if m is None or m["name"] != path.name or _alive(int(m["pid"])):
+            continue
+        if tmp.is_dir() and not tmp.is_symlink():
+            shutil.rmtree(tmp, ignore_errors=True)
+        else:
+            tmp.unlink(missing_ok=True)
+        removed.append(tmp)
+    return removed
 
 
 def atomic_write_text(path: Path, text: str) -> None:
@@ -40,6 +72,7 @@ def atomic_write(path: Path, write: Callable[[Path], object]) -> None:
     """Call ``write(tmp)`` on a temporary sibling, flush it to disk, then rename it over
     ``path`` (and flush the folder, so the new name survives a power cut too)."""
     path = Path(path)
+    remove_stale_temporaries(path)
     tmp = temp_sibling(path)
     try:
         write(tmp)
@@ -75,6 +108,8 @@ def atomic_directory(path: Path):
     disk, in one step where the system can swap two folders (never a moment without
     ``path``), else in two renames."""
     path = Path(path)
+    if path.parent.exists():
+        remove_stale_temporaries(path)
     tmp = temp_sibling(path)
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)

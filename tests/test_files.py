@@ -116,3 +116,29 @@ def test_a_second_command_on_a_dataset_waits_for_the_first_and_names_it(tmp_path
     assert released - start > 2.0
     labels = [p for p in root.rglob("*") if p.is_file() and p.stat().st_mtime >= start]
     assert labels and min(p.stat().st_mtime for p in labels) >= released - 0.05
+
+
+def test_the_next_write_removes_what_a_killed_writer_left_and_spares_live_ones(tmp_path):
+    import os
+    import subprocess
+
+    from datamodules.files import temp_sibling
+
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    target, shard = tmp_path / "results.json", tmp_path / "shard"
+    stale = tmp_path / f".results.json.{dead.pid}.0123abcd.tmp"
+    stale.write_text("half")
+    live = temp_sibling(target)  # this process's own, still being written
+    live.write_text("in progress")
+    other = tmp_path / f".other.json.{dead.pid}.0123abcd.tmp"  # another output's
+    other.write_text("x")
+    stale_dir = tmp_path / f".shard.{dead.pid}.89abcdef.tmp"
+    stale_dir.mkdir()
+    (stale_dir / "frames.npy").write_bytes(b"0" * 10)
+    atomic_write_text(target, "done")
+    assert not stale.exists() and live.exists() and other.exists()
+    with atomic_directory(shard) as tmp:
+        (tmp / "v").write_text("1")
+    assert not stale_dir.exists() and (shard / "v").read_text() == "1"
+    assert os.getpid() != dead.pid
