@@ -39,6 +39,7 @@ from reports.closed_loop import (
     paired_scores,
     scenario_table,
 )
+from reports.progress import progress_table
 from reports.variance_components import (
     minimum_detectable_effect,
     seeds_needed,
@@ -646,6 +647,7 @@ def analyze(directory: Path | str, split: str = "test", seeds: list[int] | None 
             for c in a.order
         },
         "actor_diagnostics": diagnostics,
+        "progress": progress_table(a.sets, a.order, a.seeds),
         "headroom": head,
         "gates": gates(head, diagnostics),
         "generator": generator,

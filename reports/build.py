@@ -300,6 +300,7 @@ def _tables(results: dict, names: dict, configs: list[str]) -> dict:
         "headroom": results.get("headroom", {}),
         "gate_names": GATE_NAMES,
         "diagnostics": results["actor_diagnostics"],
+        "progress": results.get("progress", []),
         "generator": results["generator"],
         "closed_loop": results.get("closed_loop"),
         "infraction_kinds": INFRACTION_KINDS,

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from lit_modules.drive.infractions import DISTANCE_EVENTS, PENALTY
+from lit_modules.drive.infractions import DISTANCE_EVENTS, ENDINGS, PENALTY
 from lit_modules.presets import ALL
 
 DRIVER = re.compile(r"^(?P<config>.+)_seed(?P<seed>\d+)$")
@@ -123,6 +123,10 @@ def closed_loop_table(drives: dict) -> list[dict]:
                 "success": float(
                     np.mean([bool(r.get("success")) for run in runs for r in run.values()])
                 ),
+                "endings": {
+                    e: float(np.mean([r["ending"] == e for run in runs for r in run.values()]))
+                    for e in ENDINGS
+                },
                 "outside_lanes_pct": float(
                     np.mean([r.get("outside_lanes_pct", 0.0) for run in runs for r in run.values()])
                 ),

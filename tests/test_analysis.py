@@ -274,3 +274,31 @@ def test_convergence_per_seed_in_the_main_table_and_its_label(tmp_path):
     assert converged_label(main["wp_student"]) == "–"  # records before the rule say nothing
     table = main_table({"main": list(main.values())})
     assert "| converged |" in table and "| 1/2 |" in table
+
+
+def test_progress_and_inertia_by_hand(tmp_path):
+    """Three samples: stopped while the log moves 3 m on and the row stays (inertia);
+    stopped while the log stays and the row moves 3 m (a false start); moving, 6 m logged
+    against 4 m predicted."""
+    from reports.analysis import analyze
+    from reports.progress import path_lengths
+
+    line = lambda metres: [v for k in range(1, 7) for v in (metres * k / 6, 0.0)]  # noqa: E731
+    targets = [line(3.0), line(0.0), line(6.0)]
+    preds = [[0.1, 0.0] * 6, line(3.0), line(4.0)]
+    stopped = [True, True, False]
+    assert path_lengths([line(3.0), [0.1, 0.0] * 6]).tolist() == pytest.approx([3.0, 0.1])
+    for config in ("plain_wp", "ru_sidecar"):
+        write(tmp_path, config, 0, [1, 2, 3])
+        path = tmp_path / records_name(config, 0, "test")
+        t = pq.read_table(path)
+        for name, values in (("pred", preds), ("target", targets), ("tag_stopped", stopped)):
+            col = pa.array(values, type=t.schema.field(name).type)
+            t = t.set_column(t.schema.get_field_index(name), name, col)
+        pq.write_table(t, path)
+    rows = {r["config"]: r for r in analyze(tmp_path, "test")["progress"]}
+    row = rows["ru_sidecar"]
+    assert row["logged_m"] == pytest.approx(3.0) and row["predicted_m"] == pytest.approx(7.1 / 3)
+    assert row["gap_m"] == pytest.approx(7.1 / 3 - 3.0)
+    assert row["inertia"] == 1.0 and row["inertia_samples"] == 1
+    assert row["false_start"] == 1.0 and row["false_start_samples"] == 1

@@ -24,6 +24,7 @@ def test_report_is_self_contained_and_movable(ladder, tmp_path):
         "Actor-conditioned slices",
         "Horizon-wise L2",
         "Learned actor diagnostics",
+        "Progress and inertia",
         "Sidecar generator statistics",
         "Provenance",
         "RU-sidecar, no teacher",
