@@ -4,12 +4,14 @@ reports dashboard in a real headless Chromium."""
 from __future__ import annotations
 
 import base64
+import contextlib
 import io
 import json
 import socket
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -475,3 +477,70 @@ def test_dashboard_in_headless_chromium(served):
     finally:
         server.should_exit = True
         thread.join(timeout=10)
+
+
+@contextlib.contextmanager
+def _serving(app):
+    """``app`` under a real uvicorn server on a free local port (yields the port)."""
+    import uvicorn
+
+    port = _free_port()
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="error"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    for _ in range(100):
+        if server.started:
+            break
+        time.sleep(0.1)
+    try:
+        yield port
+    finally:
+        server.should_exit = True
+        thread.join(timeout=10)
+
+
+def _raw_get(port: int, target: str) -> tuple[int, bytes]:
+    """A GET whose request target goes on the wire byte for byte (no client normalises
+    ``..`` or decodes ``%2f``); the status and the body."""
+    with socket.create_connection(("127.0.0.1", port), timeout=10) as sock:
+        sock.sendall(f"GET {target} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n".encode())
+        data = b""
+        while chunk := sock.recv(65536):
+            data += chunk
+    head, _, body = data.partition(b"\r\n\r\n")
+    return int(head.split()[1]), body
+
+
+TRAVERSALS = (
+    "/reports/../../../../../../etc/passwd",
+    "/reports/..%2f..%2f..%2f..%2f..%2f..%2fetc%2fpasswd",
+    "/reports/%2e%2e/%2e%2e/%2e%2e/%2e%2e/%2e%2e/%2e%2e/etc/passwd",
+    "/reports/%2e%2e%2f%2e%2e%2f%2e%2e%2f%2e%2e%2f%2e%2e%2f%2e%2e%2fetc%2fpasswd",
+    "/reports/....//....//....//etc/passwd",
+)
+
+
+def test_path_traversal_on_the_wire_finds_nothing_and_the_test_catches_a_naive_route(served):
+    """Un-normalised request targets sent through a raw socket to the real server: every
+    one misses, while the same targets read /etc/passwd through a deliberately naive
+    file route, so the check can fail."""
+    from fastapi import FastAPI
+    from fastapi.responses import FileResponse
+
+    ckpt, reports, _ = served
+    if not Path("/etc/passwd").exists():
+        pytest.skip("no /etc/passwd to aim at")
+    with _serving(create_app(ckpt, reports)) as port:
+        assert _raw_get(port, "/reports/")[0] == 200
+        for target in TRAVERSALS:
+            status, body = _raw_get(port, target)
+            assert status in (400, 404) and b"root:" not in body, (target, status)
+    naive = FastAPI()
+
+    @naive.get("/reports/{path:path}")
+    def leak(path: str):
+        return FileResponse(str(reports) + "/" + path)
+
+    with _serving(naive) as port:
+        leaked = [t for t in TRAVERSALS if b"root:" in _raw_get(port, t)[1]]
+    assert leaked, "the planted naive route leaked nothing: the check cannot fail"
