@@ -342,7 +342,13 @@ class ClosedLoopRunner(EpisodeRunner):
         self.goal = _progress_of(self.plan, points)
         if limits.length_m is not None:
             self.goal = min(self.goal, self.origin + int(limits.length_m))
-        self.max_s = limits.max_seconds or route_time_limit(self.goal - self.origin)
+        # The length rule, plus the time the logged expert stood still over the same
+        # stretch (red lights, queues, yielding): a policy may wait where the log waited.
+        n = _frames_to(self.plan, points[scored:], self.origin, self.goal)
+        standing = sum(f.speed < BLOCKED_MPS for f in expert.frames[scored : scored + n])
+        self.max_s = limits.max_seconds or route_time_limit(self.goal - self.origin) + (
+            standing * STEP_S
+        )
         self.video: list[Image.Image] = []
 
     def run(self) -> RouteResult:  # type: ignore[override]
@@ -497,6 +503,16 @@ def _progress_of(plan: np.ndarray, points: list[tuple[float, float]]) -> int:
     for x, y in points:
         progress = _advance(plan, progress, EgoState(x, y, 0.0, 0.0))
     return progress
+
+
+def _frames_to(plan: np.ndarray, points: list[tuple[float, float]], origin: int, goal: int) -> int:
+    """How many of ``points`` (the logged expert from a start) it takes to reach ``goal``."""
+    progress = origin
+    for i, (x, y) in enumerate(points):
+        progress = _advance(plan, progress, EgoState(x, y, 0.0, 0.0))
+        if progress >= goal - COMPLETION_MARGIN_M:
+            return i + 1
+    return len(points)
 
 
 def _waiting_at_red(frame: Frame) -> bool:
