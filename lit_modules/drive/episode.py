@@ -342,12 +342,12 @@ class ClosedLoopRunner(EpisodeRunner):
         self.goal = _progress_of(self.plan, points)
         if limits.length_m is not None:
             self.goal = min(self.goal, self.origin + int(limits.length_m))
-        # The length rule, plus the time the logged expert stood still over the same
-        # stretch (red lights, queues, yielding): a policy may wait where the log waited.
-        n = _frames_to(self.plan, points[scored:], self.origin, self.goal)
-        standing = sum(f.speed < BLOCKED_MPS for f in expert.frames[scored : scored + n])
-        self.max_s = limits.max_seconds or route_time_limit(self.goal - self.origin) + (
-            standing * STEP_S
+        # The length rule, or twice the logged expert's own time over the same stretch
+        # where that is longer (queues, lights, yielding): a policy as slow as the log
+        # never times out.
+        expert_s = _frames_to(self.plan, points[scored:], self.origin, self.goal) * STEP_S
+        self.max_s = limits.max_seconds or max(
+            route_time_limit(self.goal - self.origin), 2.0 * expert_s
         )
         self.video: list[Image.Image] = []
 

@@ -9,7 +9,7 @@ of the leaderboard: those metres still count towards completion). A route ends w
 completed, when the ego is blocked (slower than ``BLOCKED_MPS`` for ``BLOCKED_S``, time
 waiting at a red light excepted), when it deviates from the route by more than
 ``ROUTE_DEVIATION_M``, or at its time limit (``SECONDS_PER_M`` per metre of route plus
-``TIMEOUT_BASE_S``, plus the time the logged expert stood still on it); those end the route without a coefficient of their own. A route is a
+``TIMEOUT_BASE_S``, or twice the logged expert's time on it where that is longer); those end the route without a coefficient of their own. A route is a
 *success* when it is completed with no infraction of any kind (Bench2Drive). Where SUMO
 differs from CARLA (no static meshes, no trigger volumes), the geometry is rebuilt from the
 network: see the module's functions.
