@@ -381,104 +381,6 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def test_dashboard_in_headless_chromium(served):
-    import uvicorn
-    from playwright.sync_api import sync_playwright
-
-    ckpt, reports, out = served
-    plain = out / "runs" / "plain_wp" / "seed0" / "checkpoints" / "best.ckpt"
-    port = _free_port()
-    server = uvicorn.Server(
-        uvicorn.Config(
-            create_app([ckpt, plain], reports), host="127.0.0.1", port=port, log_level="warning"
-        )
-    )
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    for _ in range(100):
-        if server.started:
-            break
-        time.sleep(0.1)
-    try:
-        with sync_playwright() as p:
-            browser = p.chromium.launch(
-                executable_path="/usr/bin/chromium",
-                args=[
-                    "--no-sandbox",
-                    "--disable-gpu",
-                    "--disable-quic",
-                    "--no-first-run",
-                    "--disable-background-networking",
-                    "--disable-component-update",
-                    "--disable-sync",
-                ],
-            )
-            page = browser.new_page()
-            errors, failed = [], []
-            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-            page.on("pageerror", lambda e: errors.append(str(e)))
-            page.on("requestfailed", lambda r: failed.append(r.url))
-            page.goto(f"http://127.0.0.1:{port}/")
-            assert page.locator("#experiments").count() == 1
-            page.click("#experiments a")
-            page.wait_for_load_state("networkidle")
-            for table in (
-                "#main-table",
-                "#route-paired-table",
-                "#slice-table",
-                "#diagnostics-table",
-                "#generator-table",
-                "#provenance-table",
-            ):
-                assert page.locator(table).count() == 1, table
-            assert page.locator("#main-table tbody tr").count() == 4
-            assert "RU-sidecar, no teacher" in page.inner_text("#main-table")
-            assert page.evaluate("document.getElementById('horizon-l2-figure').naturalWidth") > 0
-            broken = page.evaluate(
-                "Array.from(document.images).filter(i => !(i.complete && i.naturalWidth > 0)).map(i => i.src)"
-            )
-            assert page.evaluate("document.images.length") >= 3 and broken == []
-            assert errors == [] and failed == []
-            # The experiment's models, compared live on a test sample.
-            page.click("#compare-link")
-            page.wait_for_selector("#sample option", state="attached")
-            assert page.locator("#models input:checked").count() == 2  # ru_sidecar, plain_wp
-            page.click("#load")
-            page.wait_for_function("!document.getElementById('compare').disabled")
-            page.click("#compare")
-            page.wait_for_selector("#results tbody tr:nth-child(2)")
-            assert "ru_sidecar" in page.inner_text("#results") and "plain_wp" in page.inner_text(
-                "#results"
-            )
-            painted = page.evaluate(
-                """() => ['front-canvas', 'bev-canvas'].map((id) => {
-                    const c = document.getElementById(id);
-                    const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
-                    let black = 0, red = 0, drawn = 0;
-                    for (let i = 0; i < d.length; i += 4) {
-                        if (d[i + 3] > 0) drawn++;
-                        if (d[i] < 20 && d[i + 1] < 20 && d[i + 2] < 20 && d[i + 3] > 200) black++;
-                        if (d[i] > 180 && d[i + 1] < 80 && d[i + 2] < 80) red++;
-                    }
-                    return {black, red, drawn};
-                })"""
-            )
-            front, bev = painted
-            # The front view is drawn, with the logged future (black) projected into it; the
-            # bird's-eye view holds the future and ru_sidecar's waypoints (red).
-            assert front["drawn"] == 480 * 360 and front["black"] > 20, painted
-            assert bev["black"] > 20 and bev["red"] > 0, painted
-            assert errors == [] and failed == []
-            # The API docs render offline: Swagger UI's assets come from the service itself.
-            page.goto(f"http://127.0.0.1:{port}/docs")
-            page.wait_for_selector("#operations-default-predict_predict_post", timeout=20_000)
-            assert errors == [] and failed == []
-            browser.close()
-    finally:
-        server.should_exit = True
-        thread.join(timeout=10)
-
-
 @contextlib.contextmanager
 def _serving(app):
     """``app`` under a real uvicorn server on a free local port (yields the port)."""
@@ -497,6 +399,87 @@ def _serving(app):
     finally:
         server.should_exit = True
         thread.join(timeout=10)
+
+
+def test_dashboard_in_headless_chromium(served):
+    from playwright.sync_api import sync_playwright
+
+    ckpt, reports, out = served
+    plain = out / "runs" / "plain_wp" / "seed0" / "checkpoints" / "best.ckpt"
+    with _serving(create_app([ckpt, plain], reports)) as port, sync_playwright() as p:
+        browser = p.chromium.launch(
+            executable_path="/usr/bin/chromium",
+            args=[
+                "--no-sandbox",
+                "--disable-gpu",
+                "--disable-quic",
+                "--no-first-run",
+                "--disable-background-networking",
+                "--disable-component-update",
+                "--disable-sync",
+            ],
+        )
+        page = browser.new_page()
+        errors, failed = [], []
+        page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.on("requestfailed", lambda r: failed.append(r.url))
+        page.goto(f"http://127.0.0.1:{port}/")
+        assert page.locator("#experiments").count() == 1
+        page.click("#experiments a")
+        page.wait_for_load_state("networkidle")
+        for table in (
+            "#main-table",
+            "#route-paired-table",
+            "#slice-table",
+            "#diagnostics-table",
+            "#generator-table",
+            "#provenance-table",
+        ):
+            assert page.locator(table).count() == 1, table
+        assert page.locator("#main-table tbody tr").count() == 4
+        assert "RU-sidecar, no teacher" in page.inner_text("#main-table")
+        assert page.evaluate("document.getElementById('horizon-l2-figure').naturalWidth") > 0
+        broken = page.evaluate(
+            "Array.from(document.images).filter(i => !(i.complete && i.naturalWidth > 0)).map(i => i.src)"
+        )
+        assert page.evaluate("document.images.length") >= 3 and broken == []
+        assert errors == [] and failed == []
+        # The experiment's models, compared live on a test sample.
+        page.click("#compare-link")
+        page.wait_for_selector("#sample option", state="attached")
+        assert page.locator("#models input:checked").count() == 2  # ru_sidecar, plain_wp
+        page.click("#load")
+        page.wait_for_function("!document.getElementById('compare').disabled")
+        page.click("#compare")
+        page.wait_for_selector("#results tbody tr:nth-child(2)")
+        assert "ru_sidecar" in page.inner_text("#results") and "plain_wp" in page.inner_text(
+            "#results"
+        )
+        painted = page.evaluate(
+            """() => ['front-canvas', 'bev-canvas'].map((id) => {
+                const c = document.getElementById(id);
+                const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+                let black = 0, red = 0, drawn = 0;
+                for (let i = 0; i < d.length; i += 4) {
+                    if (d[i + 3] > 0) drawn++;
+                    if (d[i] < 20 && d[i + 1] < 20 && d[i + 2] < 20 && d[i + 3] > 200) black++;
+                    if (d[i] > 180 && d[i + 1] < 80 && d[i + 2] < 80) red++;
+                }
+                return {black, red, drawn};
+            })"""
+        )
+        front, bev = painted
+        # The front view is drawn, with the logged future (black) projected into it; the
+        # bird's-eye view holds the future and ru_sidecar's waypoints (red).
+        assert front["drawn"] == 480 * 360 and front["black"] > 20, painted
+        assert bev["black"] > 20 and bev["red"] > 0, painted
+        assert errors == [] and failed == []
+        # The API docs render offline: Swagger UI's assets come from the service itself.
+        page.goto(f"http://127.0.0.1:{port}/docs")
+        page.wait_for_selector("#operations-default-predict_predict_post", timeout=20_000)
+        assert errors == [] and failed == []
+        browser.close()
 
 
 def _raw_get(port: int, target: str) -> tuple[int, bytes]:
