@@ -47,7 +47,7 @@ def append_missing_ledger_lines(folder: Path) -> int:
                 entry = json.loads(line)
                 seen.add((entry["records"], entry["time"]))
     missing = []
-    for path in sorted(Path(folder).glob("*.parquet")):
+    for path in record_files(folder):
         raw = (pq.read_schema(path).metadata or {}).get(EVALUATION_KEY.encode())
         if raw is None:  # written before records carried their ledger line
             continue
@@ -60,6 +60,14 @@ def append_missing_ledger_lines(folder: Path) -> int:
             log.flush()
             os.fsync(log.fileno())
     return len(missing)
+
+
+SCORES_SUFFIX = ".pdm.parquet"  # per-sample PDM scores written beside a records file
+
+
+def record_files(folder: Path) -> list[Path]:
+    """The records files of a folder (the scores written beside them left out)."""
+    return [p for p in sorted(Path(folder).glob("*.parquet")) if not p.name.endswith(SCORES_SUFFIX)]
 
 
 def records_name(config_id: str, seed: int, split: str) -> str:

@@ -31,14 +31,16 @@ from lit_modules.records import (
     SLOT_LISTS,
     SLOT_SPREADS,
     TAG_COLUMNS,
+    record_files,
 )
 from reports.closed_loop import (
     closed_loop_table,
-    fde_score_correlation,
     load_drives,
     paired_scores,
+    route_score_correlation,
     scenario_table,
 )
+from reports.pdm import aligned_scores, pdm_table
 from reports.progress import progress_table
 from reports.variance_components import (
     minimum_detectable_effect,
@@ -154,7 +156,7 @@ def load_records(
     """All record sets of one split under ``directory`` (of ``seeds`` only, when given),
     validated and aligned by sample."""
     directory = Path(directory)
-    files = sorted(directory.glob("*.parquet"))
+    files = record_files(directory)
     if not files:
         raise RecordsError(
             f"{directory}: no record files (*.parquet); run python -m lit_modules.evaluate first"
@@ -612,6 +614,7 @@ def analyze(directory: Path | str, split: str = "test", seeds: list[int] | None 
     ``seeds``, from those seeds' records only (a ladder whose later seeds are still running
     is analysed over the seeds every row has)."""
     a = align(directory, split, seeds)
+    pdm = {k: aligned_scores(rs.path, rs.sample_id.to_pylist()) for k, rs in a.sets.items()}
     main = main_table(a)
     diagnostics = diagnostics_table(a)
     head = headroom(main)
@@ -648,16 +651,17 @@ def analyze(directory: Path | str, split: str = "test", seeds: list[int] | None 
         },
         "actor_diagnostics": diagnostics,
         "progress": progress_table(a.sets, a.order, a.seeds),
+        "pdm": pdm_table(pdm, a.order, a.seeds),
         "headroom": head,
         "gates": gates(head, diagnostics),
         "generator": generator,
         "splits": _splits(a, split),
         "meta": _meta(a, split, seeds),
-        **closed_loop_results(a, Path(directory).parent),
+        **closed_loop_results(a, Path(directory).parent, pdm),
     }
 
 
-def closed_loop_results(a: Aligned, ladder: Path) -> dict:
+def closed_loop_results(a: Aligned, ladder: Path, pdm: dict) -> dict:
     """The closed-loop section, when ``python -m lit_modules.drive`` wrote records in the
     ladder folder (whole routes, and the scenario suite when it was driven)."""
     folder = ladder / DRIVES
@@ -666,18 +670,16 @@ def closed_loop_results(a: Aligned, ladder: Path) -> dict:
     drives = load_drives(folder)
     scenarios = ladder / SCENARIO_DRIVES
     suite = scenario_table(load_drives(scenarios)) if any(scenarios.glob("*.parquet")) else []
-    route_fde = {
-        c: dict(
-            zip(
-                a.route_names,
-                np.mean(
-                    [route_means(a.sets[(c, s)].fde, a.route_idx, a.n_routes) for s in a.seeds[c]],
-                    axis=0,
-                ).tolist(),
-                strict=True,
-            )
-        )
+
+    def per_route(values: dict[int, np.ndarray]) -> dict[str, float]:
+        means = np.mean([route_means(v, a.route_idx, a.n_routes) for v in values.values()], axis=0)
+        return dict(zip(a.route_names, means.tolist(), strict=True))
+
+    route_fde = {c: per_route({s: a.sets[(c, s)].fde for s in a.seeds[c]}) for c in a.order}
+    route_epdms = {
+        c: per_route({s: pdm[(c, s)]["epdms"] for s in a.seeds[c]})
         for c in a.order
+        if all(pdm.get((c, s)) is not None for s in a.seeds[c])
     }
     drivers = {c for c, _ in drives}
     pairs = [(c, ALL[c].control) for c in ALL if c in drivers and ALL[c].control in drivers]
@@ -685,7 +687,8 @@ def closed_loop_results(a: Aligned, ladder: Path) -> dict:
         "closed_loop": {
             "table": closed_loop_table(drives),
             "paired_vs_control": paired_scores(drives, pairs, bootstrap_ci),
-            "fde_score_spearman": fde_score_correlation(drives, route_fde),
+            "fde_score_spearman": route_score_correlation(drives, route_fde),
+            "pdm_score_spearman": route_score_correlation(drives, route_epdms),
             "scenarios": suite,
             "abilities": [a for a in ABILITIES if any(a in r["per_ability"] for r in suite)],
         }

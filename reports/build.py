@@ -301,6 +301,7 @@ def _tables(results: dict, names: dict, configs: list[str]) -> dict:
         "gate_names": GATE_NAMES,
         "diagnostics": results["actor_diagnostics"],
         "progress": results.get("progress", []),
+        "pdm": results.get("pdm", []),
         "generator": results["generator"],
         "closed_loop": results.get("closed_loop"),
         "infraction_kinds": INFRACTION_KINDS,

@@ -1,7 +1,7 @@
 """Closed-loop results beside the open-loop ones: driving score, route completion, success
 (completed with no infraction) and infractions per 100 km per driver (mean ± std over seeds), the route-paired Δ driving score
 of every row against its matched control with a bootstrap CI, and how well a route's
-open-loop FDE predicts its closed-loop score (rank correlation over routes)."""
+open-loop FDE and PDM score predict its closed-loop score (rank correlation over routes)."""
 
 from __future__ import annotations
 
@@ -170,14 +170,15 @@ def paired_scores(drives: dict, pairs: list[tuple[str, str]], bootstrap) -> list
     return out
 
 
-def fde_score_correlation(drives: dict, route_fde: dict[str, dict[str, float]]) -> dict:
-    """Spearman correlation over routes of open-loop FDE and closed-loop driving score."""
+def route_score_correlation(drives: dict, per_route: dict[str, dict[str, float]]) -> dict:
+    """Spearman correlation over routes of an open-loop figure (FDE, the PDM score) and
+    the closed-loop driving score, per config."""
     out = {}
-    for config, fde in route_fde.items():
+    for config, values in per_route.items():
         scores = route_scores(drives, config)
-        routes = sorted(set(scores) & set(fde))
+        routes = sorted(set(scores) & set(values))
         if routes:
             out[config] = _spearman(
-                np.array([fde[r] for r in routes]), np.array([scores[r] for r in routes])
+                np.array([values[r] for r in routes]), np.array([scores[r] for r in routes])
             )
     return out

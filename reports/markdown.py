@@ -135,6 +135,23 @@ def gates_table(results: dict) -> str:
     return "\n".join(lines)
 
 
+def pdm_markdown(results: dict) -> str:
+    """The PDM-style score per row, when the records were scored."""
+    if not results.get("pdm"):
+        return ""
+    lines = [
+        "| configuration | PDMS | EPDMS | NC | DAC | TTC | EP | expert PDMS |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in results["pdm"]:
+        lines.append(
+            f"| `{r['config']}` | {_pm(r['pdms'], r['pdms_std'])} "
+            f"| {_pm(r['epdms'], r['epdms_std'])} | {_num(r['nc'])} | {_num(r['dac'])} "
+            f"| {_num(r['ttc'])} | {_num(r['ep'])} | {_num(r['expert_pdms'])} |"
+        )
+    return "\n".join(lines)
+
+
 def results_markdown(results: dict, folder: Path | None = None) -> str:
     """The README's tables; ``folder`` (the ladder or published folder) adds validation FDE."""
     split = results["splits"][results["meta"]["split"]]
@@ -149,5 +166,6 @@ def results_markdown(results: dict, folder: Path | None = None) -> str:
             paired_table(results),
             vs_control(results),
             gates_table(results),
+            *([pdm_markdown(results)] if results.get("pdm") else []),
         ]
     )

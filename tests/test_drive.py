@@ -267,6 +267,22 @@ def test_the_expert_waypoints_complete_a_route_with_no_infraction_twice_alike(ti
     assert max(gaps) < 1.0, max(gaps)
 
 
+def test_past_the_logs_end_the_expert_path_goes_on_along_the_plan():
+    from lit_modules.drive.policies import CRAWL_MPS, extended_path
+
+    plan = np.array([[x, 0.0] for x in range(6)] + [[5.0, 1.0], [5.0, 2.0]])
+    standing = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0]])  # ends standing at x = 1
+    path = extended_path(standing, plan)
+    assert CRAWL_MPS == 2.0  # 0.2 m per 0.1 s frame over the 6 m of plan left
+    np.testing.assert_allclose(path[:3], standing)
+    assert len(path) == 3 + 30
+    np.testing.assert_allclose(path[3], [1.2, 0.0], atol=1e-9)
+    np.testing.assert_allclose(path[-1], [5.0, 2.0], atol=1e-9)
+    np.testing.assert_allclose(np.hypot(*np.diff(path[2:], axis=0).T), 0.2, atol=1e-9)
+    moving = np.array([[0.0, 0.0], [0.5, 0.0], [1.0, 0.0]])  # 5 m/s at the end
+    assert len(extended_path(moving, plan)) == 3 + 12  # 0.5 m a frame
+
+
 def test_a_driver_that_never_moves_is_blocked(tiny_route):
     from lit_modules.drive.policies import StopPolicy
     from lit_modules.drive.routes import drive
@@ -348,9 +364,9 @@ def test_closed_loop_analysis_by_hand(tmp_path):
     from reports.analysis import bootstrap_ci
     from reports.closed_loop import (
         closed_loop_table,
-        fde_score_correlation,
         load_drives,
         paired_scores,
+        route_score_correlation,
     )
 
     write = drive_cli.write_records
@@ -395,11 +411,11 @@ def test_closed_loop_analysis_by_hand(tmp_path):
     # Route a: (60 + 100) / 2 - 50 = 30; route b: (80 + 40) / 2 - 70 = -10.
     assert p["mean_delta"] == pytest.approx(10.0) and p["wins"] == 1 and p["routes"] == 2
     assert p["ci_low"] == pytest.approx(-10.0) and p["ci_high"] == pytest.approx(30.0)
-    rho = fde_score_correlation(drives, {"ru_sidecar": {"a": 1.0, "b": 2.0}})
+    rho = route_score_correlation(drives, {"ru_sidecar": {"a": 1.0, "b": 2.0}})
     assert rho == {"ru_sidecar": None}  # under three routes: no correlation
 
 
-def test_fde_score_correlation_ranks_tied_scores_alike_in_any_order():
+def test_route_score_correlation_ranks_tied_scores_alike_in_any_order():
     """Driving scores tie at 0 and 100: tied routes share their average rank, so the
     correlation cannot depend on the order the routes come in."""
     from reports.closed_loop import _spearman

@@ -117,43 +117,84 @@ def to_ego(points: np.ndarray, state: EgoState) -> np.ndarray:
 
 class LaneMap:
     """Where a point lies among the drivable lanes (all lane segments at once): how far
-    beyond the nearest lane's edge, and whether it drives against every lane under it."""
+    beyond the nearest lane's edge, whether it drives against every lane under it, whether
+    a box lies within one lane."""
 
     def __init__(self, network: TownNetwork):
-        starts, ends, half, internal = [], [], [], []
+        starts, ends, half, internal, lane = [], [], [], [], []
         for edge in network.net.getEdges(withInternal=True):
-            for lane in edge.getLanes():
-                if not lane.allows("passenger"):
+            for one in edge.getLanes():
+                if not one.allows("passenger"):
                     continue
-                shape = network.lane_shapes[lane.getID()]
+                shape = network.lane_shapes[one.getID()]
+                n = len(shape) - 1
                 starts.append(shape[:-1])
                 ends.append(shape[1:])
-                half.append(np.full(len(shape) - 1, lane.getWidth() / 2.0))
-                internal.append(np.full(len(shape) - 1, edge.getID().startswith(":")))
-        self.a, self.b = np.concatenate(starts), np.concatenate(ends)
-        self.half, self.internal = np.concatenate(half), np.concatenate(internal)
+                half.append(np.full(n, one.getWidth() / 2.0))
+                internal.append(np.full(n, edge.getID().startswith(":")))
+                lane.append(np.full(n, len(lane)))
+        self._set(
+            np.concatenate(starts),
+            np.concatenate(ends),
+            np.concatenate(half),
+            np.concatenate(internal),
+            np.concatenate(lane),
+        )
+
+    def _set(self, a, b, half, internal, lane) -> None:
+        self.a, self.b, self.half, self.internal, self.lane = a, b, half, internal, lane
         self.ab = self.b - self.a
         self.len2 = np.maximum((self.ab**2).sum(1), 1e-9)
         self.heading = np.arctan2(self.ab[:, 1], self.ab[:, 0])
+        # Segments are stored lane by lane: where each lane's run begins.
+        self.lane_starts = np.flatnonzero(np.diff(lane, prepend=-1) != 0)
 
-    def _beyond(self, x: float, y: float) -> np.ndarray:
-        """Metres beyond each segment's lane edge (<= 0 on that lane)."""
-        p = np.array([x, y])
-        t = np.clip(((p - self.a) * self.ab).sum(1) / self.len2, 0.0, 1.0)
-        return np.linalg.norm(self.a + t[:, None] * self.ab - p, axis=1) - self.half
+    def near(self, points: np.ndarray, radius: float) -> LaneMap:
+        """The lanes' segments within ``radius`` of the points' bounding box (a local map
+        for many queries in one place)."""
+        lo, hi = np.min(points, axis=0) - radius, np.max(points, axis=0) + radius
+        seg_lo, seg_hi = np.minimum(self.a, self.b), np.maximum(self.a, self.b)
+        keep = np.all((seg_hi >= lo) & (seg_lo <= hi), axis=1)
+        local = object.__new__(LaneMap)
+        local._set(
+            self.a[keep], self.b[keep], self.half[keep], self.internal[keep], self.lane[keep]
+        )
+        return local
+
+    def beyond_many(self, points: np.ndarray) -> np.ndarray:
+        """[N, segments] metres beyond each segment's lane edge (<= 0 on that lane)."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 1, 2)
+        t = np.clip(((p - self.a) * self.ab).sum(-1) / self.len2, 0.0, 1.0)
+        return np.linalg.norm(self.a + t[..., None] * self.ab - p, axis=-1) - self.half
+
+    def within_one_lane(self, on: np.ndarray) -> np.ndarray:
+        """For [..., corners, segments] of "on the segment's lane", whether one lane holds
+        every corner."""
+        if not on.shape[-1]:
+            return np.zeros(on.shape[:-2], dtype=bool)
+        per_lane = np.logical_or.reduceat(on, self.lane_starts, axis=-1)
+        return per_lane.all(axis=-2).any(axis=-1)
+
+    def in_junction(self, points: np.ndarray) -> np.ndarray:
+        """Whether each point lies on a lane inside a junction."""
+        return ((self.beyond_many(points) <= 0.0) & self.internal).any(axis=1)
 
     def outside(self, x: float, y: float) -> float:
         """Metres beyond the edge of the nearest drivable lane (<= 0 on a lane)."""
-        return float(self._beyond(x, y).min())
+        beyond = self.beyond_many(np.array([x, y]))[0]
+        return float(beyond.min()) if len(beyond) else math.inf
+
+    def against_traffic_many(self, points: np.ndarray, yaws: np.ndarray) -> np.ndarray:
+        """Per point: on a road lane (not in a junction) whose direction, like that of
+        every other lane under the point, is at least ``WRONG_WAY_DEG`` from its yaw."""
+        under = self.beyond_many(points) <= 0.0
+        off = np.abs((self.heading - np.asarray(yaws)[:, None] + math.pi) % (2 * math.pi) - math.pi)
+        wrong = (off >= math.radians(WRONG_WAY_DEG)) | ~under
+        return under.any(axis=1) & ~(under & self.internal).any(axis=1) & wrong.all(axis=1)
 
     def against_traffic(self, x: float, y: float, yaw: float) -> bool:
-        """On a road lane (not in a junction) whose direction, like that of every other lane
-        under the point, is at least ``WRONG_WAY_DEG`` from ``yaw``: the wrong way."""
-        under = self._beyond(x, y) <= 0.0
-        if not under.any() or self.internal[under].any():
-            return False
-        off = np.abs((self.heading[under] - yaw + math.pi) % (2 * math.pi) - math.pi)
-        return bool((off >= math.radians(WRONG_WAY_DEG)).all())
+        """The wrong way (``against_traffic_many`` for one point)."""
+        return bool(self.against_traffic_many(np.array([[x, y]]), np.array([yaw]))[0])
 
 
 @dataclass(frozen=True)

@@ -21,11 +21,13 @@ from PIL import Image
 from datamodules.constants import WAYPOINT_STEP_S, WAYPOINT_STRIDE, T
 from datamodules.dataset import HISTORY_STRIDE, history_frames
 from datamodules.lmdrive.conventions import VIEWS
-from datamodules.sim.episode import Episode
+from datamodules.sim.episode import STEP_S, Episode
 from datamodules.sim.writer import JPEG_QUALITY
 from lit_modules.config import ConfigError
 from lit_modules.deployment import DeployedModel
 from lit_modules.drive.episode import Observation, to_ego
+
+CRAWL_MPS = 2.0  # the slowest the logged expert's path goes on past the log's end
 
 
 class ModelPolicy(DeployedModel):
@@ -76,25 +78,39 @@ def _as_trained(view: Image.Image) -> Image.Image:
 
 class LoggedExpertPolicy:
     """The logged expert's positions at t + 0.5 s, ..., t + 3 s, seen from the ego's
-    actual pose: what every model is trained to predict, through the same controller."""
+    actual pose: what every model is trained to predict, through the same controller.
+    Past the log's end the path goes on along the route plan at the log's last speed (at
+    least ``CRAWL_MPS``): a log that ends standing in a queue would otherwise leave the
+    lagging ego waypoints it has already passed, and it would stop short of the goal."""
 
     needs_images = False
     name = "expert_waypoints"
 
     def __init__(self, expert: Episode):
-        self.path = np.array([(f.ego.x, f.ego.y) for f in expert.frames])
+        self.path = extended_path(
+            np.array([(f.ego.x, f.ego.y) for f in expert.frames]), expert.plan.points
+        )
 
     def reset(self) -> None:
         pass
 
     def waypoints(self, obs: Observation) -> np.ndarray:
         idx = np.minimum(obs.step + WAYPOINT_STRIDE * np.arange(1, T + 1), len(self.path) - 1)
-        points = self.path[idx]
-        if idx[0] == idx[-1]:  # past the log's end: keep driving along its last heading
-            last = self.path[-1] - self.path[-2]
-            step = last / max(np.linalg.norm(last), 1e-6) * max(obs.state.speed, 2.0)
-            points = self.path[-1] + np.outer(np.arange(1, T + 1), step * WAYPOINT_STEP_S)
-        return to_ego(points, obs.state)
+        return to_ego(self.path[idx], obs.state)
+
+
+def extended_path(logged: np.ndarray, plan: np.ndarray) -> np.ndarray:
+    """The logged positions (one per frame) followed by the route plan beyond the log's
+    last position, one frame's travel apart at the log's last speed (at least
+    ``CRAWL_MPS``)."""
+    start = int(np.argmin(np.hypot(*(plan - logged[-1]).T)))
+    rest = np.concatenate([logged[-1:], plan[start + 1 :]])
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(rest, axis=0).T))])
+    speed = float(np.hypot(*(logged[-1] - logged[-2]))) / STEP_S if len(logged) > 1 else 0.0
+    s = np.arange(1, int(arc[-1] / (max(speed, CRAWL_MPS) * STEP_S)) + 1)
+    s = s * max(speed, CRAWL_MPS) * STEP_S
+    ahead = np.stack([np.interp(s, arc, rest[:, 0]), np.interp(s, arc, rest[:, 1])], axis=1)
+    return np.concatenate([logged, ahead])
 
 
 class ConstantVelocityPolicy:
