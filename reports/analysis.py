@@ -21,7 +21,9 @@ import pyarrow.parquet as pq
 from datamodules.errors import UserError
 from lit_modules.drive import RESULTS as DRIVES
 from lit_modules.drive import SCENARIO_RESULTS as SCENARIO_DRIVES
+from lit_modules.drive import SCRIPTED_RESULTS as SCRIPTED_DRIVES
 from lit_modules.drive.scenarios import ABILITIES
+from lit_modules.drive.scripted import KINDS
 from lit_modules.presets import ALL, BASELINE, CONTROL, PRIMARY
 from lit_modules.records import (
     DYN_COLUMNS,
@@ -670,6 +672,12 @@ def closed_loop_results(a: Aligned, ladder: Path, pdm: dict) -> dict:
     drives = load_drives(folder)
     scenarios = ladder / SCENARIO_DRIVES
     suite = scenario_table(load_drives(scenarios)) if any(scenarios.glob("*.parquet")) else []
+    scripted_folder = ladder / SCRIPTED_DRIVES
+    scripted = (
+        scenario_table(load_drives(scripted_folder))
+        if any(scripted_folder.glob("*.parquet"))
+        else []
+    )
 
     def per_route(values: dict[int, np.ndarray]) -> dict[str, float]:
         means = np.mean([route_means(v, a.route_idx, a.n_routes) for v in values.values()], axis=0)
@@ -691,6 +699,8 @@ def closed_loop_results(a: Aligned, ladder: Path, pdm: dict) -> dict:
             "pdm_score_spearman": route_score_correlation(drives, route_epdms),
             "scenarios": suite,
             "abilities": [a for a in ABILITIES if any(a in r["per_ability"] for r in suite)],
+            "scripted": scripted,
+            "scripted_kinds": [k for k in KINDS if any(k in r["per_ability"] for r in scripted)],
         }
     }
 

@@ -6,6 +6,7 @@ open-loop FDE and PDM score predict its closed-loop score (rank correlation over
 from __future__ import annotations
 
 import json
+import math
 import re
 from collections import Counter
 from pathlib import Path
@@ -66,7 +67,14 @@ def scenario_table(drives: dict) -> list[dict]:
                 if any(r["ability"] == ability for r in run.values())
             ]
             n = sum(r["ability"] == ability for r in runs[0].values())
-            per_ability[ability] = {"success": float(np.mean(rates)), "scenarios": n}
+            trials = [r["success"] for run in runs for r in run.values() if r["ability"] == ability]
+            lo, hi = wilson_ci(sum(trials), len(trials))
+            per_ability[ability] = {
+                "success": float(np.mean(rates)),
+                "scenarios": n,
+                "ci_low": lo,
+                "ci_high": hi,
+            }
         table.append(
             {
                 "config": config,
@@ -80,6 +88,19 @@ def scenario_table(drives: dict) -> list[dict]:
             }
         )
     return table
+
+
+def wilson_ci(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson's 95 % score interval of a success rate (pooled over seeds: their
+    scenarios are the same places, so it is narrower than across independent drives)."""
+    if trials == 0:
+        return float("nan"), float("nan")
+    p = successes / trials
+    centre = (p + z * z / (2 * trials)) / (1 + z * z / trials)
+    half = (
+        z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / (1 + z * z / trials)
+    )
+    return centre - half, centre + half
 
 
 def _spearman(a: np.ndarray, b: np.ndarray) -> float | None:

@@ -537,19 +537,33 @@ def test_the_report_shows_the_scenario_suite_paths_and_videos(ladder, tmp_path):
     drive_cli.write_records(
         suite, "ru_sidecar_seed1", {}, [*seed1, _scenario("b", "red_light", True)]
     )
+    drive_cli.write_records(
+        lad / "closed_loop_scripted",
+        "expert",
+        {},
+        [_scenario("a", "lead_brake", True), _scenario("b", "lead_brake", False)],
+    )
     results = lad / "results.json"
     assert reports_main(["analyze", "--records", str(lad / "records"), "--out", str(results)]) == 0
     closed = json.loads(results.read_text())["closed_loop"]
+    (expert,) = closed["scripted"]
+    brake = expert["per_ability"]["lead_brake"]  # 1 of 2: Wilson [0.0945, 0.9055]
+    assert brake["success"] == 0.5 and brake["ci_low"] == pytest.approx(0.0945, abs=1e-3)
+    assert closed["scripted_kinds"] == ["lead_brake"]
     (ru_suite,) = [r for r in closed["scenarios"] if r["config"] == "ru_sidecar"]
     # Seeds: 2 of 3 and 1 of 3 scenarios succeed; red lights 2 of 2 and 1 of 2.
     assert ru_suite["success"] == pytest.approx(0.5) and ru_suite["scenarios"] == 3
     assert ru_suite["success_std"] == pytest.approx(np.std([2 / 3, 1 / 3], ddof=1))
-    assert ru_suite["per_ability"]["red_light"] == {"success": 0.75, "scenarios": 2}
+    red = ru_suite["per_ability"]["red_light"]
+    assert red["success"] == 0.75 and red["scenarios"] == 2
+    # Wilson's interval of 3 successes in 4 (pooled over the seeds), by hand.
+    assert (red["ci_low"], red["ci_high"]) == pytest.approx((0.3006, 0.9544), abs=1e-3)
     assert ru_suite["per_ability"]["braking_lead"]["success"] == 0.0
     assert closed["abilities"] == ["braking_lead", "red_light"]
     page = build_report(results, lad / "records", tmp_path / "site", gallery=1, name="cl")
     html = page.read_text()
     assert 'id="scenario-table"' in html and 'id="infraction-figure"' in html
+    assert 'id="scripted-table"' in html
     assert (page.parent / "figures" / "infractions.png").exists()
     # Route a first: the drivers differ most there (60 against 100).
     assert "figures/trajectory_0.png" in html and "a: the logged expert" in html

@@ -36,10 +36,10 @@ from lit_modules.config import ConfigError
 from lit_modules.drive import SUITES
 from lit_modules.drive.episode import DriveLimits, RouteResult
 from lit_modules.drive.scenarios import Scenario, find_scenarios
+from lit_modules.drive.scripted import KINDS, ScriptedScenario, plan_scripted
 from lit_modules.provenance import provenance
 
 REFERENCES = ("expert", "expert_waypoints", "const_vel", "stop")
-SUMO_DRIVES = 10**9  # the ``expert`` reference: SUMO's own ego drives every frame
 VIDEO_EVERY = 2  # steps per video frame (5 frames per second)
 
 
@@ -49,7 +49,7 @@ class DriveJob:
     driver: str  # a checkpoint path or a reference name
     limits: DriveLimits
     out: Path  # where this (driver, route) result goes
-    scenario: Scenario | None = None
+    scenario: Scenario | ScriptedScenario | None = None
 
 
 def _policy(driver: str, setting, expert):
@@ -76,9 +76,16 @@ def drive_job(job: DriveJob) -> dict:
     model = job.driver not in REFERENCES
     setting = route_setting(job.route, render=model)
     expert = expert_episode(setting)
-    result = drive(setting, expert, _policy(job.driver, setting, expert), job.limits)
+    director = None
+    if isinstance(job.scenario, ScriptedScenario):
+        from lit_modules.drive.scripted import Director
+
+        director = Director(job.scenario)
+    result = drive(setting, expert, _policy(job.driver, setting, expert), job.limits, director)
     logged = [(f.ego.x, f.ego.y) for f in expert.frames[job.limits.start_frame :]]
     row = result_row(result, setting.meta, logged, job.scenario)
+    if director is not None:
+        row |= {"fired": director.fired, "params": json.dumps(job.scenario.params)}
     if result.video:
         video = job.out.with_suffix(".webp")
         atomic_write(video, lambda tmp: write_webp(result.video, tmp))
@@ -95,7 +102,9 @@ def write_webp(frames: list, path: Path) -> None:
     )
 
 
-def result_row(result: RouteResult, meta: dict, logged: list, scenario: Scenario | None) -> dict:
+def result_row(
+    result: RouteResult, meta: dict, logged: list, scenario: Scenario | ScriptedScenario | None
+) -> dict:
     """One drive's record row (a scenario's adds its ability, takeover and success)."""
     row = {
         "route": result.route,
@@ -115,11 +124,18 @@ def result_row(result: RouteResult, meta: dict, logged: list, scenario: Scenario
         "path": result.path.round(2).tolist(),
         "expert_path": np.asarray(logged).round(2).tolist(),
     }
-    if scenario is not None:
+    if isinstance(scenario, Scenario):
         row |= {
             "scenario": scenario.name,
             "ability": scenario.ability,
             "onset": scenario.onset,
+            "handover": scenario.handover,
+        }
+    elif scenario is not None:
+        row |= {
+            "scenario": scenario.name,
+            "ability": scenario.kind,
+            "onset": scenario.trigger_frame,
             "handover": scenario.handover,
         }
     return row
@@ -192,6 +208,23 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--record-video", action="store_true", help="an animated WebP of each model drive"
     )
+    p.add_argument(
+        "--scripted-kinds",
+        nargs="+",
+        choices=tuple(KINDS),
+        default=list(KINDS),
+        help="the scripted scenario types to drive",
+    )
+    p.add_argument(
+        "--scripted-per-route",
+        type=int,
+        default=3,
+        help="scripted scenarios of each type per route at most",
+    )
+    p.add_argument(
+        "--scripted-max", type=int, default=30, help="scripted scenarios of each type at most"
+    )
+    p.add_argument("--scripted-seed", type=int, default=0, help="draws triggers and timings")
     args = p.parse_args(argv)
     unknown = [r for r in args.reference if r not in REFERENCES]
     if unknown:
@@ -213,10 +246,43 @@ def main(argv: list[str] | None = None) -> int:
     if "scenarios" in args.suite:
         found = [s for r in routes for s in find_scenarios(r, warm)]
         units["scenarios"] = [(s.route, s.name, s) for s in found]
+    if "scripted" in args.suite:
+        planned = scripted_suite(routes, args, warm)
+        units["scripted"] = [(s.route, s.name, s) for s in planned]
     for suite in args.suite:
         if suite in units:
             drive_suite(suite, units[suite], drivers, described, limits, args)
     return 0
+
+
+def scripted_suite(routes: list[Path], args, warm: int) -> list[ScriptedScenario]:
+    """The scripted scenarios of the split's routes, per type."""
+    from lit_modules.drive.routes import town_network
+
+    planned = []
+    for route in routes:
+        meta = (
+            json.loads((route / "meta.json").read_text()) if (route / "meta.json").exists() else {}
+        )
+        net = town_network(route).net
+        planned += plan_scripted(
+            route,
+            net,
+            meta.get("ego_route_edges", []),
+            args.scripted_kinds,
+            args.scripted_per_route,
+            args.scripted_seed,
+            warm,
+        )
+    # At most --scripted-max of a type: every route's first instance, then the seconds, ...
+    planned.sort(key=lambda s: (s.kind, s.index, s.route.name))
+    kept = {
+        k: [s for s in planned if s.kind == k][: args.scripted_max] for k in args.scripted_kinds
+    }
+    planned = [s for k in args.scripted_kinds for s in kept[k]]
+    counts = {k: len(kept[k]) for k in args.scripted_kinds}
+    print("scripted scenarios: " + ", ".join(f"{k} {n}" for k, n in counts.items()))
+    return planned
 
 
 def drive_suite(suite: str, units: list, drivers: list, described: dict, limits, args) -> None:
@@ -227,7 +293,7 @@ def drive_suite(suite: str, units: list, drivers: list, described: dict, limits,
         name = described[driver][0]
         own = limits if driver not in REFERENCES else replace(limits, video_every=0)
         if driver == "expert":  # the recording itself, scored by the same monitor
-            own = replace(own, warm_frames=SUMO_DRIVES)
+            own = replace(own, sumo_drives=True)
         for route, unit, scenario in units:
             target = folder / name / f"{unit}.json"
             if not target.exists():

@@ -347,6 +347,7 @@ class DriveLimits:
     start_frame: int = 0  # the first frame of a scenario (its history), replayed up to
     length_m: float | None = None  # route metres to drive from the start (None: to its end)
     video_every: int = 0  # keep the front view every n-th policy step (0: no video)
+    sumo_drives: bool = False  # SUMO's own ego drives throughout (the ``expert`` reference)
 
     @property
     def handover(self) -> int:
@@ -368,9 +369,11 @@ class ClosedLoopRunner(EpisodeRunner):
         renderer=None,
         weather: Weather | None = None,
         limits: DriveLimits = DriveLimits(),
+        director=None,
     ):
         super().__init__(town, spec, scratch)
         self.expert, self.policy, self.lane_map = expert, policy, lane_map
+        self.director = director  # a scripted scenario's (``scripted.Director``), if any
         self.renderer, self.weather, self.limits = renderer, weather, limits
         self.lights = {h.uid: h for h in town.lights}
         self.plan = expert.plan.points
@@ -390,6 +393,9 @@ class ClosedLoopRunner(EpisodeRunner):
         self.max_s = limits.max_seconds or max(
             route_time_limit(self.goal - self.origin), 2.0 * expert_s
         )
+        if director is not None:
+            trigger = director.scenario.trigger_frame
+            director.bind(_progress_of(self.plan, points[: trigger + 1]), expert.route_edges)
         self.video: list[Image.Image] = []
 
     def run(self) -> RouteResult:  # type: ignore[override]
@@ -412,7 +418,8 @@ class ClosedLoopRunner(EpisodeRunner):
         t0 = libsumo.simulation.getTime()
         while True:
             frame = self.record()
-            if state is None or tally.step <= handover:
+            sumo = tally.step < handover or self.limits.sumo_drives
+            if state is None or sumo or tally.step == handover:
                 yaw_rate = (
                     0.0 if prev is None else wrap_angle(frame.ego.yaw - prev.ego.yaw) / STEP_S
                 )
@@ -423,11 +430,13 @@ class ClosedLoopRunner(EpisodeRunner):
             frame.ego = ego
             off = monitor.check(frame, prev, ego)
             tally.account(self.plan, state, off, frame.time - t0, _waiting_at_red(frame))
+            if self.director is not None:
+                self.director.step(tally.elapsed, tally.best)
             ending = self._ending(tally, state)
             if ending is not None:
                 break
             obs = self._observe(tally.step, tally.elapsed, frame, state, planners)
-            if tally.step < handover:
+            if sumo:
                 if hasattr(self.policy, "observe"):
                     self.policy.observe(obs)  # the model's history
                 libsumo.simulationStep()  # SUMO's expert drives the history frames

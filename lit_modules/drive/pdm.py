@@ -482,28 +482,18 @@ def score_sample(scorer: Scorer, frame: int, pred: np.ndarray, target: np.ndarra
     }
 
 
-_TOWNS: dict[str, tuple[LaneMap, list[StopLine]]] = {}
+_TOWNS: dict[int, tuple[LaneMap, list[StopLine]]] = {}
 
 
 def town_geometry(route: Path) -> tuple[LaneMap, list[StopLine]]:
     """The lane map and stop lines of a simulator-made route's town (once per process)."""
-    from datamodules.sim.episode import TownNetwork
-    from datamodules.sim.towns import build_town, get_town
     from lit_modules.drive.episode import stop_lines
+    from lit_modules.drive.routes import lane_map, town_network
 
-    meta_file = Path(route) / "meta.json"
-    if not meta_file.exists():
-        raise DataError(
-            f"{route} has no meta.json: the PDM score needs the lane map of a route generated "
-            "by the embedded simulator",
-            "score records of a dataset made with python -m datamodules.sim generate",
-            route,
-        )
-    name = json.loads(meta_file.read_text())["town_name"]
-    if name not in _TOWNS:
-        network = TownNetwork(build_town(get_town(name)))
-        _TOWNS[name] = (LaneMap(network), stop_lines(network))
-    return _TOWNS[name]
+    network = town_network(route)
+    if id(network) not in _TOWNS:
+        _TOWNS[id(network)] = (lane_map(network), stop_lines(network))
+    return _TOWNS[id(network)]
 
 
 @dataclass(frozen=True)
