@@ -239,12 +239,18 @@ class InfractionMonitor:
         self.link: dict[int, LightState] = {}
         self.outside = self.wrong_way = self.in_layout = False
 
+    def see_light(self, frame: Frame) -> None:
+        """Keep the ego's own signal as SUMO reports it (also over a scenario's replayed
+        prefix, so a scenario starting on an approach judges its light by the ego's link,
+        not by the head's straight-through signal)."""
+        if frame.next_light is not None:
+            self.link[frame.next_light[0]] = frame.next_light[2]
+
     def check(self, frame: Frame, prev: Frame | None, ego: Actor) -> bool:
         """Record this step's infractions; True while the ego is outside the lanes or
         against traffic (the metres it advances then cost ``1 - p / 100``)."""
         t, speed = frame.time, math.hypot(ego.vx, ego.vy)
-        if frame.next_light is not None:
-            self.link[frame.next_light[0]] = frame.next_light[2]
+        self.see_light(frame)
         if self.hit_at is not None and math.dist(self.hit_at, (ego.x, ego.y)) > COLLISION_RADIUS_M:
             self.hit_at = None
         ego_box = box_corners(ego.x, ego.y, ego.yaw, ego.length, ego.width)
@@ -412,7 +418,7 @@ class ClosedLoopRunner(EpisodeRunner):
         controller = WaypointController()
         monitor = InfractionMonitor(self.town, self.lane_map)
         state: EgoState | None = None
-        prev = self._replay_prefix(planners)
+        prev = self._replay_prefix(planners, monitor)
         handover = self.limits.handover
         tally = _Tally(progress=self.origin, best=self.origin, step=self.limits.start_frame)
         t0 = libsumo.simulation.getTime()
@@ -452,12 +458,14 @@ class ClosedLoopRunner(EpisodeRunner):
                 break
         return self._result(ending, tally, monitor.infractions)
 
-    def _replay_prefix(self, planners: ExpertPlanners) -> Frame | None:
-        """SUMO's expert drives up to the scenario's start; the route planners follow it."""
+    def _replay_prefix(self, planners: ExpertPlanners, monitor: InfractionMonitor) -> Frame | None:
+        """SUMO's expert drives up to the scenario's start; the route planners and the
+        monitor's view of the ego's signals follow it."""
         frame = None
         for _ in range(self.limits.start_frame):
             frame = self.record()
             planners.step(np.array([frame.ego.x, frame.ego.y]))
+            monitor.see_light(frame)
             libsumo.simulationStep()
         return frame
 

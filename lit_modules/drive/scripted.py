@@ -581,7 +581,7 @@ KINDS: dict[str, Kind] = {
             CutIn,
             _straight(ahead_m=60.0, lanes=2),
             lambda r: {
-                "ahead_m": r.uniform(-2.0, 4.0),
+                "ahead_m": r.uniform(2.0, 6.0),
                 "faster_mps": r.uniform(2.0, 4.0),
                 "gap_m": r.uniform(5.0, 9.0),
                 "brake_mps": r.uniform(1.0, 3.0),
