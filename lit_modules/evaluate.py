@@ -1,6 +1,6 @@
 """``python -m lit_modules.evaluate --ckpt PATH --split test --out DIR``: per-sample records.
 
-Writes ``{config}_seed{seed}_{split}.parquet`` (one row per sample; schema in the README)
+Writes ``{config}_seed{seed}_{split}.parquet`` (one row per sample; schema in docs/evaluation.md)
 and, for student-interface models, ``{config}_seed{seed}_{split}.diagnostics.json`` with
 the learned actor diagnostics, and appends a line to the folder's ``evaluations.jsonl``
 ledger. The test split is evaluated once: existing test records

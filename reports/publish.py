@@ -34,7 +34,8 @@ from lit_modules.presets import TEACHER_FILE
 from lit_modules.records import EVALUATION_LOG, append_missing_ledger_lines
 from reports.analysis import analyze, write_results
 
-KEPT = ("recipe.md", "probe.json")  # hand-written files of the output folder that publishing keeps
+# Hand-written files of the output folder that publishing keeps.
+KEPT = ("README.md", "recipe.md", "probe.json")
 PROVENANCE_KEYS = ("train_provenance", "eval_provenance", "drive_provenance")
 
 

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # One fit of a ladder row over several nodes: DDP with one SLURM task per GPU. Lightning
 # reads SLURM's environment (ranks, master address) itself. Build the labels and the frame
-# cache once beforehand, on a filesystem every node sees (see the README, "Scaling out"):
+# cache once beforehand, on a filesystem every node sees (see docs/scaling.md):
 #
 #   DATA=/shared/lmdrive CONFIG=configs/paper/ru_sidecar.yaml sbatch scripts/slurm_fit.sh [fit overrides]
 #

@@ -4,6 +4,7 @@ ladder's."""
 
 from __future__ import annotations
 
+import os
 import shutil
 from pathlib import Path
 
@@ -19,7 +20,10 @@ from datamodules.sim.generate import SUMMARY_FILE, generate
 from datamodules.sim.presets import get_preset
 from tests.conftest import LADDER_FIT
 
-ray = pytest.importorskip("ray")
+if os.environ.get("RU_SIDECAR_REQUIRE_RAY"):
+    import ray  # CI installs the cluster extra: a Ray that does not import fails here
+else:
+    ray = pytest.importorskip("ray", reason="the cluster extra (pip install -e .[cluster])")
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,6 @@
 """``python -m datamodules build-labels ROOT``: the offline label build, parallel and resumable.
 
-Rules for bad input (also in the README):
+Rules for bad input (also in docs/data.md):
 
 * a route whose ``measurements`` or ``actors_data`` file is missing or malformed is skipped
   as a whole (its timeline has a hole); it is listed by path in the summary and gets no
