@@ -12,7 +12,7 @@ from fastapi import HTTPException, Request
 from fastapi.concurrency import run_in_threadpool
 from pydantic import ValidationError
 
-from app.schemas import PredictRequest
+from app.schemas import MAX_TARGET_M, Ego, PredictRequest
 from datamodules.constants import NUM_COMMANDS
 from datamodules.samples import decode_image
 
@@ -111,12 +111,27 @@ async def _multipart(request: Request) -> RawInputs:
             raise unprocessable(name, "field required")
         if hasattr(form[name], "read"):
             raise unprocessable(name, "expected a form field, got a file")
+    ego = [_finite(form[f], f) for f in EGO_FIELDS]
+    target = [_finite(form["target_x"], "target_x"), _finite(form["target_y"], "target_y")]
+    _bounded(ego, target)
     return RawInputs(
         {v: [frames[h] for h in range(len(frames))] for v, frames in parts.items()},
-        [_finite(form[f], f) for f in EGO_FIELDS],
+        ego,
         _command(form["command"]),
-        [_finite(form["target_x"], "target_x"), _finite(form["target_y"], "target_y")],
+        target,
     )
+
+
+def _bounded(ego: list[float], target: list[float]) -> None:
+    """The form's numbers within the JSON body's bounds (the ego's by the same model)."""
+    try:
+        Ego.model_validate(dict(zip(EGO_FIELDS, ego, strict=True)))
+    except ValidationError as exc:
+        e = exc.errors()[0]
+        raise unprocessable(str(e["loc"][0]), e["msg"]) from None
+    for name, v in zip(("target_x", "target_y"), target, strict=True):
+        if abs(v) > MAX_TARGET_M:
+            raise unprocessable(name, f"must lie within ±{MAX_TARGET_M:g} m, got {v:g}")
 
 
 def _json(body: bytes) -> RawInputs:

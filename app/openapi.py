@@ -14,7 +14,15 @@ import io
 
 from fastapi.openapi.utils import get_openapi
 
-from app.schemas import ERRORS, MessageErrorBody, PredictRequest, ValidationErrorBody
+from app.inputs import EGO_FIELDS
+from app.schemas import (
+    ERRORS,
+    MAX_TARGET_M,
+    Ego,
+    MessageErrorBody,
+    PredictRequest,
+    ValidationErrorBody,
+)
 from datamodules.constants import NUM_COMMANDS
 
 OPENAPI_VERSION = "3.0.3"
@@ -38,6 +46,29 @@ def example_image(width: int = 32, height: int = 24) -> str:
     return base64.b64encode(buf.getvalue()).decode()
 
 
+IMAGE_FORMAT = "image-base64"  # a JPEG or PNG file, base64 (a format of this document's own)
+
+
+def images_schema(views: tuple[str, ...], history: int) -> dict:
+    """The ``images`` object a served model's contract asks for: exactly its views, each
+    with its history of base64 JPEG or PNG images, oldest first."""
+    frames = {
+        "type": "array",
+        "minItems": history,
+        "maxItems": history,
+        "items": {"type": "string", "format": IMAGE_FORMAT},
+        "description": "oldest first; base64 JPEG or PNG, each up to the server's "
+        "--max-pixels (default 3840x2160)",
+    }
+    return {
+        "type": "object",
+        "properties": {v: frames for v in views},
+        "required": list(views),
+        "additionalProperties": False,
+        "description": "view name -> its history of images",
+    }
+
+
 def example_request(views: tuple[str, ...], history: int) -> dict:
     image = example_image()
     return {
@@ -59,20 +90,31 @@ def multipart_schema(views: tuple[str, ...], history: int) -> dict:
         for v in views
         for h in range(history)
     }
+    ego = Ego.model_json_schema()["properties"]
+    props |= {name: {k: v for k, v in ego[name].items() if k != "title"} for name in EGO_FIELDS}
     props |= {
-        "speed": {"type": "number", "description": "m/s"},
-        "accel": {"type": "number", "description": "longitudinal acceleration, m/s²"},
-        "yaw_rate": {"type": "number", "description": "rad/s, counter-clockwise positive"},
         "command": {
             "type": "integer",
             "minimum": 1,
             "maximum": NUM_COMMANDS,
             "description": "RoadOption",
         },
-        "target_x": {"type": "number", "description": "route target x, ego frame, m"},
-        "target_y": {"type": "number", "description": "route target y, ego frame, m"},
+        **{
+            f"target_{c}": {
+                "type": "number",
+                "minimum": -MAX_TARGET_M,
+                "maximum": MAX_TARGET_M,
+                "description": f"route target {c}, ego frame, m",
+            }
+            for c in "xy"
+        },
     }
-    return {"type": "object", "properties": props, "required": list(props)}
+    return {
+        "type": "object",
+        "properties": props,
+        "required": list(props),
+        "additionalProperties": False,
+    }
 
 
 def to_openapi30(node):
@@ -120,6 +162,7 @@ def document(app, models) -> dict:
     request_ref = _component(comps, PredictRequest)
     error_refs = {m: _component(comps, m) for m in (ValidationErrorBody, MessageErrorBody)}
     first = models.workers[models.default].predictor
+    comps["PredictRequest"]["properties"]["images"] = images_schema(first.views, first.history)
     body = {
         "required": True,
         "content": {
@@ -127,7 +170,14 @@ def document(app, models) -> dict:
                 "schema": request_ref,
                 "example": example_request(first.views, first.history),
             },
-            "multipart/form-data": {"schema": multipart_schema(first.views, first.history)},
+            "multipart/form-data": {
+                "schema": multipart_schema(first.views, first.history),
+                "encoding": {
+                    f"{v}_{h}": {"contentType": "image/jpeg, image/png"}
+                    for v in first.views
+                    for h in range(first.history)
+                },
+            },
         },
     }
     for path, item in spec["paths"].items():

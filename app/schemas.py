@@ -9,18 +9,35 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from datamodules.constants import NUM_COMMANDS
 
+# The bounds every number of a request must keep (past them no road vehicle drives; they
+# keep a schema-valid body from carrying 1e271 into the model), stated in the OpenAPI
+# document through the same fields.
+MAX_SPEED_MPS = 60.0
+MAX_ACCEL_MPS2 = 20.0
+MAX_YAW_RATE = 5.0  # rad/s
+MAX_TARGET_M = 500.0
+# Strict: booleans and numeric strings are not numbers; integers are numbers.
+STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
+
 
 class Ego(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-    speed: float = Field(description="m/s")
-    accel: float = Field(description="longitudinal acceleration, m/s²")
-    yaw_rate: float = Field(description="rad/s, counter-clockwise positive")
+    model_config = STRICT
+    speed: float = Field(ge=0.0, le=MAX_SPEED_MPS, description="m/s")
+    accel: float = Field(
+        ge=-MAX_ACCEL_MPS2, le=MAX_ACCEL_MPS2, description="longitudinal acceleration, m/s²"
+    )
+    yaw_rate: float = Field(
+        ge=-MAX_YAW_RATE, le=MAX_YAW_RATE, description="rad/s, counter-clockwise positive"
+    )
+
+
+Target = Annotated[float, Field(ge=-MAX_TARGET_M, le=MAX_TARGET_M)]
 
 
 class PredictRequest(BaseModel):
     """JSON form of the inputs; images are base64 JPEG/PNG, oldest history frame first."""
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model_config = STRICT
     images: dict[str, list[str]] = Field(
         description="view name -> base64 JPEG or PNG images, oldest first, each up to the server's --max-pixels (default 3840x2160)"
     )
@@ -34,7 +51,7 @@ class PredictRequest(BaseModel):
         ),
     ]
     target_point: Annotated[
-        list[float],
+        list[Target],
         Field(min_length=2, max_length=2, description="[x, y] route target, ego frame, m"),
     ]
 

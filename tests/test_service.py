@@ -62,41 +62,67 @@ def test_the_openapi_document_is_valid_and_complete(client):
     assert client.post("/predict", json=example).status_code == 200
 
 
-def test_schemathesis_finds_no_server_error_or_schema_violation(app):
+def _images_for_schemathesis() -> None:
+    """What the document's image formats mean, for schemathesis's generator: real JPEG and
+    PNG files (the contract's ``image-base64`` strings and multipart ``binary`` parts), so
+    that every schema-valid body is one the server must accept."""
+    import io
+
+    import schemathesis
+    from PIL import Image
+
+    files = []
+    sizes = (("JPEG", (32, 24)), ("PNG", (16, 12)), ("JPEG", (64, 48)))
+    for fmt, (w, h) in sizes:
+        buf = io.BytesIO()
+        Image.new("RGB", (w, h), (30 * w % 255, 90, 160)).save(buf, format=fmt)
+        files.append(buf.getvalue())
+    schemathesis.openapi.format(
+        "image-base64", st.sampled_from([base64.b64encode(f).decode() for f in files])
+    )
+    schemathesis.openapi.format("binary", st.sampled_from(files))
+    for media, kind in (("image/jpeg", "JPEG"), ("image/png", "PNG")):
+        ours = [f for f, (k, _) in zip(files, sizes, strict=True) if k == kind]
+        schemathesis.openapi.media_type(media, st.sampled_from(ours))
+
+
+def test_schemathesis_finds_no_failure_of_any_check_positive_or_negative(app):
     import schemathesis
     from hypothesis import Phase
+    from hypothesis.errors import Unsatisfiable
 
+    _images_for_schemathesis()
     schema = schemathesis.openapi.from_asgi("/openapi.json", app)
-    failures, calls = [], []
-    for result in schema.get_all_operations():
-        operation = result.ok()
+    failures, calls, unnegatable = [], [], []
+    for mode in (schemathesis.GenerationMode.POSITIVE, schemathesis.GenerationMode.NEGATIVE):
+        for result in schema.get_all_operations():
+            operation = result.ok()
 
-        @settings(
-            max_examples=12,
-            deadline=None,
-            phases=[Phase.explicit, Phase.generate],
-            suppress_health_check=list(HealthCheck),
-        )
-        @given(case=operation.as_strategy())
-        def check(case):
-            calls.append(case.operation.label)
+            @settings(
+                max_examples=12,
+                deadline=None,
+                phases=[Phase.explicit, Phase.generate],
+                suppress_health_check=list(HealthCheck),
+            )
+            @given(case=operation.as_strategy(generation_mode=mode))
+            def check(case):
+                calls.append((case.meta.generation.mode.value, case.operation.label))
+                try:
+                    case.call_and_validate()
+                except Exception as exc:
+                    failures.append(f"{calls[-1][0]} {case.operation.label}: {exc}"[:900])
+
             try:
-                case.call_and_validate(excluded_checks=_semantic())
-            except Exception as exc:
-                failures.append(f"{case.operation.label}: {exc}"[:600])
-
-        check()
+                check()
+            except Unsatisfiable:
+                # An operation without parameters or body has no invalid input to send.
+                assert mode == schemathesis.GenerationMode.NEGATIVE, operation.label
+                unnegatable.append(operation.label)
     assert not failures, "\n".join(failures[:5])
-    assert {"POST /predict", "POST /compare", "GET /models", "GET /healthz"} <= set(calls)
-    assert len(calls) >= 40
-
-
-def _semantic():
-    """Schema-valid bodies whose base64 strings are not images are refused by design (422):
-    the check that expects every schema-valid body to be accepted cannot hold for them."""
-    from schemathesis.specs.openapi.checks import positive_data_acceptance
-
-    return [positive_data_acceptance]
+    assert set(unnegatable) <= {"GET /healthz", "GET /models", "GET /", "GET /reports"}
+    labels = {label for _, label in calls}
+    assert {"POST /predict", "POST /compare", "GET /models", "GET /healthz"} <= labels
+    assert {m for m, _ in calls} == {"positive", "negative"} and len(calls) >= 80
 
 
 def _numbers(obj) -> list[float]:
