@@ -607,7 +607,7 @@ KINDS: dict[str, Kind] = {
             "red_light_runner",
             RedLightRunner,
             _junction_triggers("red_light_runner"),
-            lambda r: {"speed": r.uniform(9.0, 12.0), "lead_s": r.uniform(1.0, 2.0)},
+            lambda r: {"speed": r.uniform(9.0, 12.0), "lead_s": r.uniform(0.6, 1.2)},
         ),
         Kind(
             "merge_flow",
@@ -615,9 +615,9 @@ KINDS: dict[str, Kind] = {
             _junction_triggers("merge_flow"),
             lambda r: {
                 "count": r.randint(3, 5),
-                "speed": r.uniform(2.5, 5.0),
+                "speed": r.uniform(1.0, 2.5),
                 "spacing_m": r.uniform(9.0, 13.0),
-                "first_m": r.uniform(6.0, 12.0),
+                "first_m": r.uniform(3.0, 6.0),
             },
         ),
         Kind(
