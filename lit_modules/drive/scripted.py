@@ -1,7 +1,8 @@
 """Scripted scenarios, as Bench2Drive builds its abilities: one interaction, made to happen
 through TraCI when the ego reaches a trigger point on its route, whatever the policy did
-before — a lead vehicle braking hard, a car cutting in, a stopped obstacle in the lane,
-and the junction interactions in ``scripted_junctions.py``.
+before — a lead vehicle braking hard, a car cutting in, a stopped obstacle in the lane, a
+pedestrian crossing against its light, a red-light runner, a slow queue on the road turned
+into, oncoming cars in a left turn.
 
 A scenario is planned from a held-out route's log: the trigger is a frame of the logged
 expert's drive where the kind's setting holds (a straight stretch of the right length, a
