@@ -257,13 +257,11 @@ def main(argv: list[str] | None = None) -> int:
 
 def scripted_suite(routes: list[Path], args, warm: int) -> list[ScriptedScenario]:
     """The scripted scenarios of the split's routes, per type."""
-    from lit_modules.drive.routes import town_network
+    from lit_modules.drive.routes import simulator_meta, town_network
 
     planned = []
     for route in routes:
-        meta = (
-            json.loads((route / "meta.json").read_text()) if (route / "meta.json").exists() else {}
-        )
+        meta = simulator_meta(route, "carry scripted scenarios")
         net = town_network(route).net
         planned += plan_scripted(
             route,

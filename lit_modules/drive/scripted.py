@@ -305,20 +305,30 @@ def _lane_into(edge: str, to_edge: str) -> int:
     return libsumo.edge.getLaneNumber(edge) - 1
 
 
+def _foe_approach(p: dict, key: str) -> tuple[float, str, str, int, float] | None:
+    """While the ego drives on towards the junction: its time to the junction's middle,
+    and the foe approach ``p[key]`` with its straight-through exit, the lane into it and
+    that lane's length."""
+    ego = ego_going(p)
+    if ego is None:
+        return None
+    left, speed = ego
+    edge, exit_edge = p[key], p[f"{key}_exit"]
+    lane = _lane_into(edge, exit_edge)
+    length = libsumo.lane.getLength(f"{edge}_{lane}")
+    return left / max(speed, MIN_MOVING_MPS), edge, exit_edge, lane, length
+
+
 class Oncoming(Script):
     """Cars ``count`` strong come straight through the junction from the opposite approach
     while the ego turns left across them, spaced ``spacing_s`` apart around the ego's
     arrival (Bench2Drive's SignalizedJunctionLeftTurn)."""
 
     def fire(self) -> bool:
-        ego = ego_going(self.p)
-        if ego is None:
+        timing = _foe_approach(self.p, "opposite")
+        if timing is None:
             return False
-        left, speed = ego
-        eta = left / max(speed, MIN_MOVING_MPS)
-        edge, exit_edge = self.p["opposite"], self.p["opposite_exit"]
-        lane = _lane_into(edge, exit_edge)
-        length = libsumo.lane.getLength(f"{edge}_{lane}")
+        eta, edge, exit_edge, lane, length = timing
         v = self.p["speed"]
         placed = 0
         for i in range(self.p["count"]):
@@ -345,14 +355,10 @@ class RedLightRunner(Script):
     reaches the junction (Bench2Drive's OppositeVehicleRunningRedLight)."""
 
     def fire(self) -> bool:
-        ego = ego_going(self.p)
-        if ego is None:
+        timing = _foe_approach(self.p, "crossing")
+        if timing is None:
             return False
-        left, speed = ego
-        eta = left / max(speed, MIN_MOVING_MPS)
-        edge, exit_edge = self.p["crossing"], self.p["crossing_exit"]
-        lane = _lane_into(edge, exit_edge)
-        length = libsumo.lane.getLength(f"{edge}_{lane}")
+        eta, edge, exit_edge, lane, length = timing
         v = self.p["speed"]
         pos = length - v * max(eta - self.p["lead_s"], 0.5)
         if pos < 5.0 or _queued_ahead(f"{edge}_{lane}", pos):
