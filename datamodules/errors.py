@@ -32,6 +32,9 @@ class DataError(UserError, RuntimeError):
         self.path = None if path is None else Path(path)
 
 
+EXIT_TERMINATED = 128 + 15  # the shell's code for a process ended by SIGTERM
+
+
 def command(main: Callable[..., int]) -> Callable[..., int]:
     """A command line's ``main``: a :class:`UserError` becomes one message and exit code 2."""
 

@@ -1,14 +1,20 @@
 """Training-protocol callbacks: subset validation every M steps; the periodic checkpoint
-that a resumed run continues from; the training clock."""
+that a resumed run continues from; the checkpoint a SIGTERM leaves; the training clock;
+and the checkpoint writer that makes every checkpoint atomic."""
 
 from __future__ import annotations
 
+import sys
 import time
+from pathlib import Path
 
 import lightning as L
 import torch
 from lightning.pytorch.callbacks import ModelCheckpoint
+from lightning.pytorch.plugins.io import TorchCheckpointIO
+from lightning.pytorch.utilities.exceptions import SIGTERMException
 
+from datamodules.files import atomic_write
 from lit_modules.metrics import ADE, FDE
 
 
@@ -112,3 +118,38 @@ class TrainClock(L.Callback):
 
     def load_state_dict(self, state_dict: dict) -> None:
         self.train_s = float(state_dict.get("train_s", 0.0))
+
+
+class SaveOnTerminate(L.Callback):
+    """SIGTERM (a scheduler's preemption, ``kill``, the ladder stopping) makes Lightning
+    stop after the current step, its validation included; this writes ``last.ckpt`` at that
+    step, so the rerun resumes there rather than at the last periodic checkpoint. A SIGTERM
+    during a validation stops it half-way: that step's state is not saved (Lightning would
+    resume past the unfinished validation) and the previous ``last.ckpt`` stays."""
+
+    def __init__(self, ckpt_dir: Path):
+        self.path = Path(ckpt_dir) / "last.ckpt"
+        self.saved_step: int | None = None
+
+    def on_exception(self, trainer, pl_module, exception: BaseException) -> None:
+        if not isinstance(exception, SIGTERMException):
+            return
+        if trainer.training and not trainer.sanity_checking:
+            trainer.save_checkpoint(self.path)
+            self.saved_step = trainer.global_step
+        else:
+            print(
+                f"SIGTERM during validation at step {trainer.global_step}: {self.path} is "
+                "left as it was",
+                file=sys.stderr,
+            )
+
+
+class AtomicCheckpointIO(TorchCheckpointIO):
+    """Checkpoints written whole or not at all: to a temporary sibling, flushed to disk,
+    then renamed (a kill or a full disk mid-write leaves the previous file intact)."""
+
+    def save_checkpoint(self, checkpoint: dict, path, storage_options=None) -> None:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(path, lambda tmp: torch.save(checkpoint, tmp))

@@ -7,7 +7,8 @@ AdamW, gradient clipping, bf16 where the device has it, max steps, a checkpoint 
 steps plus ``last.ckpt``, subset validation every M steps, full validation, an epoch
 limit, plateau early stopping, the best checkpoint by validation FDE, and resuming from
 ``last.ckpt`` when the run directory has one (from the newest readable periodic checkpoint
-when ``last.ckpt`` was cut short).
+when ``last.ckpt`` was cut short). SIGTERM stops the fit after the current step with a
+``last.ckpt`` there and exit code 143; every checkpoint is written atomically.
 """
 
 from __future__ import annotations
@@ -22,10 +23,17 @@ from lightning.pytorch.callbacks import EarlyStopping, ModelCheckpoint
 from lightning.pytorch.cli import LightningCLI
 from lightning.pytorch.loggers import CSVLogger
 from lightning.pytorch.utilities import rank_zero_only
+from lightning.pytorch.utilities.exceptions import SIGTERMException
 
 from datamodules.datamodule import LMDriveDataModule
-from datamodules.errors import command
-from lit_modules.callbacks import StepCheckpoint, SubsetValidation, TrainClock
+from datamodules.errors import EXIT_TERMINATED, command
+from lit_modules.callbacks import (
+    AtomicCheckpointIO,
+    SaveOnTerminate,
+    StepCheckpoint,
+    SubsetValidation,
+    TrainClock,
+)
 from lit_modules.config import ConfigError
 from lit_modules.frozen_features import build_frozen_features
 from lit_modules.models import looks_at_cameras
@@ -112,6 +120,7 @@ class LadderCLI(LightningCLI):
                 monitor=MONITOR, mode="min", patience=run.early_stop_patience, check_finite=False
             ),
             TrainClock(),
+            SaveOnTerminate(ckpt_dir),
         ]
         if run.subset_val_every_n_steps > 0:
             callbacks.append(SubsetValidation(run.subset_val_every_n_steps))
@@ -126,6 +135,9 @@ class LadderCLI(LightningCLI):
         callbacks = [
             self._get(self.config_init, c) for c in self._parser(self.subcommand).callback_keys
         ] + callbacks
+        plugins = cfg.get("plugins") or []
+        plugins = list(plugins) if isinstance(plugins, list | tuple) else [plugins]
+        kwargs["plugins"] = [*plugins, AtomicCheckpointIO()]
         return self._instantiate_trainer({**cfg, **kwargs}, callbacks)
 
 
@@ -216,7 +228,17 @@ def main(args: list[str] | None = None) -> int:
     ckpt = str(cli.resume_from[0]) if cli.resume_from else None
     if ckpt:
         print(f"resuming from {ckpt}")
-    trainer.fit(model, datamodule=dm, ckpt_path=ckpt)
+    try:
+        trainer.fit(model, datamodule=dm, ckpt_path=ckpt)
+    except SIGTERMException:
+        saved = next(c for c in trainer.callbacks if isinstance(c, SaveOnTerminate))
+        where = (
+            f"checkpoint saved at step {saved.saved_step}: {saved.path}"
+            if saved.saved_step is not None
+            else f"stopped during a validation; {saved.path} is the previous checkpoint"
+        )
+        print(f"stopped by SIGTERM; {where}; rerun the same command to resume", flush=True)
+        return EXIT_TERMINATED
     best = trainer.checkpoint_callback.best_model_path if trainer.checkpoint_callback else ""
     score = trainer.checkpoint_callback.best_model_score if trainer.checkpoint_callback else None
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("val/")}

@@ -26,16 +26,18 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import subprocess
 import sys
 import threading
 import time
 from concurrent import futures
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 
-from datamodules.errors import command
+from datamodules.errors import EXIT_TERMINATED, command
 from datamodules.files import atomic_write_text
 from lit_modules.convergence import run_convergence
 from lit_modules.interfaces import get_interface
@@ -138,6 +140,58 @@ class Ladder:
         self.records = self.out / "records"
         self.teacher_file = self.out / TEACHER_FILE
         self.status: dict[tuple[str, int], str] = {}
+        self._children: set[subprocess.Popen] = set()
+        self._children_lock = threading.Lock()
+        self.stopping = threading.Event()
+        self._pool: _Pool | None = None
+
+    def __getstate__(self) -> dict:
+        # A Ray task gets the plan, not this process's children, lock or event.
+        state = dict(self.__dict__)
+        for key in ("_children", "_children_lock", "stopping", "_pool"):
+            state.pop(key)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._children, self._children_lock = set(), threading.Lock()
+        self.stopping, self._pool = threading.Event(), None
+
+    def _call(self, cmd: list[str], log: Path | None = None) -> tuple[int, str]:
+        """Run one subprocess (output appended to ``log``, else captured) and its exit code
+        and stderr; while it runs a SIGTERM to the ladder is passed on to it."""
+        with self._children_lock:
+            if self.stopping.is_set():
+                return EXIT_TERMINATED, "the ladder is stopping"
+            with open(log, "a") if log else nullcontext() as out:
+                child = subprocess.Popen(
+                    cmd,
+                    stdout=out if log else subprocess.PIPE,
+                    stderr=subprocess.STDOUT if log else subprocess.PIPE,
+                    text=True,
+                    env=self._env(),
+                )
+            self._children.add(child)
+        try:
+            _, err = child.communicate()
+        except BaseException:  # a Ray task cancelled (KeyboardInterrupt): stop the child too
+            child.send_signal(signal.SIGTERM)
+            child.wait()
+            raise
+        finally:
+            with self._children_lock:
+                self._children.discard(child)
+        return child.returncode, err or ""
+
+    def stop(self, signum=signal.SIGTERM, _frame=None) -> None:
+        """Start no more runs; pass SIGTERM on to the running ones (a fit saves its step
+        and exits), so that a rerun of the same command resumes them."""
+        with self._children_lock:
+            self.stopping.set()
+            for child in self._children:
+                child.send_signal(signal.SIGTERM)
+        if self._pool is not None:
+            self._pool.cancel()
 
     def _env(self) -> dict[str, str]:
         return {**os.environ, "OMP_NUM_THREADS": str(self.resources.cpus)}
@@ -165,11 +219,11 @@ class Ladder:
             "false",
         ]
         run.mkdir(parents=True, exist_ok=True)
-        with open(run / "fit.log", "a") as log:
-            rc = subprocess.run(
-                cmd, stdout=log, stderr=subprocess.STDOUT, env=self._env()
-            ).returncode
+        rc, _ = self._call(cmd, log=run / "fit.log")
         best = run / "checkpoints" / "best.ckpt"
+        if rc == EXIT_TERMINATED:
+            self.status[(cid, seed)] = "stopped (resumes from its last.ckpt)"
+            return None
         if rc != 0 or not best.exists():
             self.status[(cid, seed)] = f"failed (see {run / 'fit.log'})"
             return None
@@ -198,9 +252,9 @@ class Ladder:
                 cmd += ["--ckpt", ckpt]
             else:
                 cmd += ["--config", str(self._reference_config(cid, seed))]
-            rc = subprocess.run(cmd, capture_output=True, text=True, env=self._env())
-            if rc.returncode != 0:
-                self.status[(cid, seed)] = f"evaluation failed: {rc.stderr.strip()[-300:]}"
+            rc, err = self._call(cmd)
+            if rc != 0:
+                self.status[(cid, seed)] = f"evaluation failed: {err.strip()[-300:]}"
                 return None
         else:  # evaluated before an interruption: its ledger line may not have landed
             append_missing_ledger_lines(self.records)
@@ -215,13 +269,12 @@ class Ladder:
         self.print_table()
         cmd = [sys.executable, "-m", "lit_modules.drive", *drivers]
         cmd += ["--data", str(self.data), "--split", self.split, "--out", str(self.out)]
-        with open(self.run_dir(cid, seed) / "drive.log", "a") as log:
-            rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=self._env())
-        if rc.returncode != 0:
+        rc, _ = self._call(cmd, log=self.run_dir(cid, seed) / "drive.log")
+        if rc != 0:
             self.status[(cid, seed)] = (
                 f"driving failed (see {self.run_dir(cid, seed) / 'drive.log'})"
             )
-        return rc.returncode == 0
+        return rc == 0
 
     def _drive_references(self) -> bool:
         """The reference drivers (the recording, the expert's waypoints, constant velocity)
@@ -274,21 +327,9 @@ class Ladder:
     def _export(self, teacher: dict) -> bool:
         if self.teacher_file.exists():
             return True
-        rc = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "lit_modules.export_teacher",
-                "--ckpt",
-                teacher["best"],
-                "--out",
-                str(self.teacher_file),
-            ],
-            capture_output=True,
-            text=True,
-            env=self._env(),
-        )
-        return rc.returncode == 0
+        cmd = [sys.executable, "-m", "lit_modules.export_teacher", "--ckpt", teacher["best"]]
+        rc, _ = self._call([*cmd, "--out", str(self.teacher_file)])
+        return rc == 0
 
     # --- the ladder ------------------------------------------------------------------------
 
@@ -336,7 +377,18 @@ class Ladder:
         for c in self.configs:
             for s in self.seeds:
                 self.status[(c, s)] = "pending"
-        self._schedule(_RayTasks(ray, self.resources) if ray else _Threads(self.jobs))
+        previous = signal.signal(signal.SIGTERM, self.stop)
+        try:
+            self._schedule(_RayTasks(ray, self.resources) if ray else _Threads(self.jobs))
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+        if self.stopping.is_set():
+            print(
+                "stopped by SIGTERM: the interrupted runs keep their last.ckpt; rerun the "
+                "same command to resume",
+                flush=True,
+            )
+            return EXIT_TERMINATED
         failed = [k for k, v in self.status.items() if not v.startswith("done")]
         if self.closed_loop and not self._drive_references():
             failed.append(("closed-loop references", -1))
@@ -370,6 +422,7 @@ class Ladder:
         """Train the teacher first; keep ``pool.capacity`` runs going, each time starting the
         first run in :meth:`order` that can start (those needing the teacher's export once it
         exists, the teacher's own row once it is trained); record each status as it ends."""
+        self._pool = pool
         teacher_key = (TEACHER_CONFIG, self.seeds[0])
         queue = self.order()
         gated = {k for k in queue if needs_teacher(k[0])}
@@ -381,7 +434,7 @@ class Ladder:
             pending[teacher_handle] = teacher_key
 
         def fill() -> None:
-            while len(pending) < pool.capacity:
+            while len(pending) < pool.capacity and not self.stopping.is_set():
                 key = next((k for k in queue if k not in gated), None)
                 if key is None:
                     return
@@ -446,6 +499,8 @@ class _Pool:
     def submit(self, fn, *args): ...
     def wait_one(self, handles: list): ...
     def result(self, handle) -> str: ...
+    def cancel(self) -> None:
+        """Stop the submitted runs that this process cannot signal itself."""
 
 
 class _Threads(_Pool):
@@ -479,12 +534,19 @@ class _RayTasks(_Pool):
             "max_retries": 1,
             "retry_exceptions": True,
         }
+        self.submitted: list = []
 
     def submit(self, fn, *args):
-        return self.ray.remote(fn).options(**self.options).remote(*args)
+        handle = self.ray.remote(fn).options(**self.options).remote(*args)
+        self.submitted.append(handle)
+        return handle
 
     def wait_one(self, handles: list):
         return self.ray.wait(handles, num_returns=1)[0][0]
+
+    def cancel(self) -> None:
+        for handle in self.submitted:
+            self.ray.cancel(handle)  # a no-op for finished tasks
 
     def result(self, handle) -> str:
         return self.ray.get(handle)

@@ -1,4 +1,5 @@
-"""A callback for the resume test: the process dies (SIGKILL, no cleanup) after a step."""
+"""Callbacks for the resume tests: the process is killed after a step, with SIGKILL (no
+cleanup at all) or SIGTERM (what a scheduler sends before it kills)."""
 
 from __future__ import annotations
 
@@ -9,9 +10,15 @@ import lightning as L
 
 
 class KillAtStep(L.Callback):
+    SIGNAL = signal.SIGKILL
+
     def __init__(self, step: int):
         self.step = step
 
     def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
         if trainer.global_step == self.step:
-            os.kill(os.getpid(), signal.SIGKILL)
+            os.kill(os.getpid(), self.SIGNAL)
+
+
+class TermAtStep(KillAtStep):
+    SIGNAL = signal.SIGTERM

@@ -1,10 +1,11 @@
 """Faults, injected: damaged dataset files are each reported by path under the documented
-rule with nothing else lost; a ladder SIGKILLed at random points finishes exactly like an
-uninterrupted one; the service under a minute of mixed load answers no 5xx, drops no
+rule with nothing else lost; a ladder SIGKILLed five times inside its fits finishes exactly
+like an uninterrupted one, and a SIGTERMed one stops at a checkpoint it resumes from; the service under a minute of mixed load answers no 5xx, drops no
 connection and does not grow."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import random
@@ -17,10 +18,11 @@ import time
 from pathlib import Path
 
 import pytest
+import torch
 
 from datamodules.datamodule import LMDriveDataModule
 from datamodules.dataset import history_frames
-from datamodules.errors import DataError
+from datamodules.errors import EXIT_TERMINATED, DataError
 from datamodules.sidecar.build import build_labels
 from datamodules.sidecar.generator import LABEL_DIR, label_dir
 from lit_modules.records import EVALUATION_LOG
@@ -99,31 +101,43 @@ def test_five_corrupt_files_are_each_reported_by_path_and_nothing_else_is_lost(d
     assert dm.report["splits"]["train"]["skipped_bad_images"] == len(needs_bad)
 
 
-def _ladder(root: Path, out: Path) -> list[str]:
-    return [
-        sys.executable,
-        "-m",
-        "lit_modules.ladder",
-        *ladder_args(root, out, ("plain_wp", "ru_sidecar")),
-    ]
+# Long enough fits that kills land inside them: 12 steps, a periodic checkpoint every 2.
+MID_FIT = ["--trainer.max_steps", "12", "--trainer.val_check_interval", "4"]
+MID_FIT += ["--run.checkpoint_every_n_steps", "2"]
+
+
+def _ladder(root: Path, out: Path, configs=("plain_wp", "ru_sidecar")) -> list[str]:
+    return [sys.executable, "-m", "lit_modules.ladder", *ladder_args(root, out, configs), *MID_FIT]
+
+
+def _checkpoints(out: Path) -> dict[Path, float]:
+    """Every checkpoint under the ladder's runs, with its modification time."""
+    found = {}
+    for p in (out / "runs").glob("*/seed*/checkpoints/*.ckpt"):
+        with contextlib.suppress(FileNotFoundError):  # replaced between listing and stat
+            found[p] = p.stat().st_mtime_ns
+    return found
 
 
 @pytest.mark.slow
-def test_a_ladder_killed_at_five_random_points_ends_like_an_uninterrupted_one(dataset, tmp_path):
+def test_a_ladder_killed_five_times_mid_fit_ends_like_an_uninterrupted_one(dataset, tmp_path):
+    """Five SIGKILLs of the whole ladder (its fits too), each once a fit has written a new
+    checkpoint since the ladder (re)started, a random 0-2 s later: so every kill lands
+    inside a fit that has progress to resume. The reruns end exactly like a ladder that
+    never stopped: every run done, each evaluated on test once, the same results."""
     root = tmp_path / "data"
     shutil.copytree(dataset, root)
-    t0 = time.perf_counter()
     whole = subprocess.run(
         _ladder(root, tmp_path / "whole"), cwd=REPO, capture_output=True, text=True, timeout=900
     )
     assert whole.returncode == 0, whole.stdout[-3000:]
-    duration = time.perf_counter() - t0
     seed = random.randrange(2**32)
+    print(f"kill delays drawn with seed {seed}")
     rng = random.Random(seed)
     out = tmp_path / "killed"
     kills = []
     for _ in range(5):
-        at = rng.uniform(0.1, 0.6) * duration
+        before = _checkpoints(out) if out.exists() else {}
         ladder = subprocess.Popen(
             _ladder(root, out),
             cwd=REPO,
@@ -131,33 +145,88 @@ def test_a_ladder_killed_at_five_random_points_ends_like_an_uninterrupted_one(da
             stderr=subprocess.DEVNULL,
             start_new_session=True,  # its fits too: the whole process group dies
         )
-        try:
-            ladder.wait(timeout=at)
-        except subprocess.TimeoutExpired:
-            os.killpg(ladder.pid, signal.SIGKILL)
-            ladder.wait()
-            kills.append(round(at, 1))
-    assert kills, f"the ladder always finished first (seed {seed})"
+        deadline = time.monotonic() + 600
+        while ladder.poll() is None and time.monotonic() < deadline:
+            now = _checkpoints(out) if out.exists() else {}
+            if any(before.get(p) != t for p, t in now.items()):
+                break
+            time.sleep(0.2)
+        assert ladder.poll() is None, (
+            f"the ladder finished before kill {len(kills) + 1} (seed {seed})"
+        )
+        delay = rng.uniform(0.0, 2.0)
+        time.sleep(delay)
+        os.killpg(ladder.pid, signal.SIGKILL)
+        ladder.wait()
+        kills.append(round(delay, 2))
+    assert len(kills) == 5, (seed, kills)
+    resumed = [
+        p for p in (out / "runs").glob("*/seed*/fit.log") if "resuming from" in p.read_text()
+    ]
+    assert resumed, (seed, kills)  # at least one fit continued from a checkpoint
     final = subprocess.run(
         _ladder(root, out), cwd=REPO, capture_output=True, text=True, timeout=900
     )
     assert final.returncode == 0, (seed, kills, final.stdout[-3000:])
+    _same_ladders(tmp_path / "whole", out, seed)
+
+
+def _same_ladders(whole: Path, out: Path, note) -> None:
+    """Two ladders over plain_wp and ru_sidecar, seeds 0 1: every run done, each tested
+    once, the same results (their run configs differ only in the folder they name)."""
     runs = [(c, s) for c in ("plain_wp", "ru_sidecar") for s in (0, 1)]
     assert all((out / "runs" / c / f"seed{s}" / "DONE.json").exists() for c, s in runs)
     ledger = [
         json.loads(line) for line in (out / "records" / EVALUATION_LOG).read_text().splitlines()
     ]
     tested = sorted((e["config"], e["seed"]) for e in ledger if e["split"] == "test")
-    assert tested == sorted(runs), (seed, kills, ledger)
-    a = json.loads((tmp_path / "whole" / "results.json").read_text())
+    assert tested == sorted(runs), (note, ledger)
+    a = json.loads((whole / "results.json").read_text())
     b = json.loads((out / "results.json").read_text())
     steps = {k: v.get("global_step") for k, v in a["meta"].pop("provenance").items()}
     assert steps == {k: v.get("global_step") for k, v in b["meta"].pop("provenance").items()}
-    # The run configs differ only in the output folder they name.
-    whole_dir, killed_dir = str(tmp_path / "whole"), str(out)
-    runs_a = {k: v.replace(whole_dir, killed_dir) for k, v in a["meta"].pop("run_configs").items()}
+    runs_a = {k: v.replace(str(whole), str(out)) for k, v in a["meta"].pop("run_configs").items()}
     assert runs_a == b["meta"].pop("run_configs")
-    assert a == b, (seed, kills)
+    assert a == b, note
+
+
+@pytest.mark.slow
+def test_sigterm_to_the_ladder_stops_its_fit_at_a_checkpoint_and_the_rerun_resumes(
+    dataset, tmp_path
+):
+    """SIGTERM to the ladder's own process only (what a scheduler or ``kill`` sends): the
+    ladder passes it on to its running fits (seeds 0 and 1 side by side), each saves the
+    step it stopped at; the ladder starts nothing more, evaluates nothing, skips the
+    analysis and exits 143; the rerun resumes each fit from that checkpoint and finishes."""
+    out = tmp_path / "ladder"
+    cmd = _ladder(dataset, out, ("plain_wp",))
+    ladder = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, text=True)
+    runs = out / "runs" / "plain_wp"
+    deadline = time.monotonic() + 600
+    while not (runs / "seed0" / "checkpoints" / "step-step=2.ckpt").exists():
+        assert ladder.poll() is None and time.monotonic() < deadline
+        time.sleep(0.1)
+    ladder.send_signal(signal.SIGTERM)
+    stdout, _ = ladder.communicate(timeout=300)
+    assert ladder.returncode == EXIT_TERMINATED, stdout[-3000:]
+    assert "stopped by SIGTERM" in stdout and "analysis" not in stdout
+    assert "stopped (resumes from its last.ckpt)" in stdout
+    stopped = {}
+    for run in sorted(runs.iterdir()):
+        log = (run / "fit.log").read_text()
+        assert "stopped by SIGTERM; " in log and not (run / "DONE.json").exists(), log[-2000:]
+        if "checkpoint saved at step " in log:
+            stopped[run] = int(log.split("checkpoint saved at step ")[1].split(":")[0])
+            last = run / "checkpoints" / "last.ckpt"
+            assert torch.load(last, weights_only=True)["global_step"] == stopped[run]
+    assert runs / "seed0" in stopped and 2 <= stopped[runs / "seed0"] < 12
+    assert not list((out / "records").glob("*.parquet"))  # nothing was evaluated
+    final = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=900)
+    assert final.returncode == 0, final.stdout[-3000:]
+    for run in stopped:
+        resumed = (run / "fit.log").read_text()
+        assert f"resuming from {run / 'checkpoints' / 'last.ckpt'}" in resumed
+        assert (run / "DONE.json").exists()
 
 
 def _free_port() -> int:

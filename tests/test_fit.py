@@ -3,7 +3,13 @@ export, checkpoint round trips and build-time errors, on a small hand-made datas
 
 from __future__ import annotations
 
+import json
+import random
 import shutil
+import signal
+import subprocess
+import sys
+from pathlib import Path
 
 import lightning as L
 import pyarrow.parquet as pq
@@ -12,6 +18,7 @@ import torch
 import yaml
 
 from datamodules.datamodule import LMDriveDataModule
+from datamodules.errors import EXIT_TERMINATED
 from lit_modules import export_teacher, fit
 from lit_modules.callbacks import TrainClock
 from lit_modules.checkpoint import load_module, read_checkpoint
@@ -256,95 +263,108 @@ def test_teacher_export_feeds_teacher_aligned_training(dataset, tmp_path, capsys
     shutil.rmtree(plain)
 
 
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _fit_process(config_id, root, run, ckpt_every, subset_every, *extra, killer=None):
+    """``python -m lit_modules.fit`` in its own process: 15 steps, validation every 5, a
+    periodic checkpoint every ``ckpt_every``; ``killer`` a callback of ``tests.kill_probe``
+    with its init args."""
+    cmd = [sys.executable, "-m", "lit_modules.fit", "--config", str(config_path(config_id, "cpu"))]
+    cmd += ["--data.root", str(root), "--trainer.default_root_dir", str(run), *SMALL]
+    cmd += ["--trainer.max_steps", "15", "--trainer.val_check_interval", "5"]
+    cmd += ["--run.checkpoint_every_n_steps", str(ckpt_every)]
+    cmd += ["--run.subset_val_every_n_steps", str(subset_every), "--data.sample_interval", "2"]
+    if killer is not None:
+        name, args = killer
+        callback = {"class_path": f"tests.kill_probe.{name}", "init_args": args}
+        cmd += ["--trainer.callbacks+", json.dumps(callback)]
+    return subprocess.run([*cmd, *extra], cwd=REPO, capture_output=True, text=True, timeout=600)
+
+
+def _same_weights(a: Path, b: Path, step: int, note=None) -> None:
+    ca, cb = (torch.load(p, weights_only=True) for p in (a, b))
+    assert ca["global_step"] == cb["global_step"] == step
+    for k, v in ca["state_dict"].items():
+        assert torch.equal(v, cb["state_dict"][k]), (k, note)
+
+
 def test_a_fit_killed_mid_epoch_resumes_exactly(dataset, tmp_path):
     """Two fits with one seed log the same metrics; SIGKILL at a random step inside an
     epoch, resume from last.ckpt: the final weights equal those of a fit that never stopped
     (same batches, order and random streams)."""
-    import json
-    import random
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parent.parent
-
-    def fit_cmd(run, *extra):
-        cmd = [
-            sys.executable,
-            "-m",
-            "lit_modules.fit",
-            "--config",
-            str(config_path("ru_sidecar", "cpu")),
-        ]
-        cmd += ["--data.root", str(dataset), "--trainer.default_root_dir", str(run), *SMALL]
-        cmd += ["--trainer.max_steps", "15", "--trainer.val_check_interval", "5"]
-        cmd += ["--run.checkpoint_every_n_steps", "3", "--run.subset_val_every_n_steps", "4"]
-        cmd += ["--data.sample_interval", "2", *extra]
-        return subprocess.run(cmd, cwd=root, capture_output=True, text=True, timeout=600)
-
-    whole = fit_cmd(tmp_path / "whole")
+    whole = _fit_process("ru_sidecar", dataset, tmp_path / "whole", 3, 4)
     assert whole.returncode == 0, whole.stderr[-2000:]
     # Same seed, same data: a second fit logs the same training and validation metrics.
-    again = fit_cmd(tmp_path / "again")
+    again = _fit_process("ru_sidecar", dataset, tmp_path / "again", 3, 4)
     assert again.returncode == 0, again.stderr[-2000:]
     logged = [_metrics_without_clock(tmp_path / r) for r in ("whole", "again")]
     assert logged[0] == logged[1] and "train/loss" in logged[0][0] and "val/fde" in logged[0][0]
-    kill_at = random.Random().randint(4, 11)
-    killer = {"class_path": "tests.kill_probe.KillAtStep", "init_args": {"step": kill_at}}
-    killed = fit_cmd(tmp_path / "killed", "--trainer.callbacks+", json.dumps(killer))
-    assert killed.returncode != 0  # SIGKILL
-    resumed = fit_cmd(tmp_path / "killed")
+    seed = random.randrange(2**32)
+    print(f"kill step drawn with seed {seed}")
+    kill_at = random.Random(seed).randint(4, 11)
+    killed = _fit_process(
+        "ru_sidecar", dataset, tmp_path / "killed", 3, 4, killer=("KillAtStep", {"step": kill_at})
+    )
+    assert killed.returncode == -signal.SIGKILL
+    resumed = _fit_process("ru_sidecar", dataset, tmp_path / "killed", 3, 4)
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     assert "resuming from" in resumed.stdout
     assert "not resumable" not in resumed.stderr  # the loader's position was restored
-    a = torch.load(tmp_path / "whole" / "checkpoints" / "last.ckpt", weights_only=True)
-    b = torch.load(tmp_path / "killed" / "checkpoints" / "last.ckpt", weights_only=True)
-    assert a["global_step"] == b["global_step"] == 15
-    for k, v in a["state_dict"].items():
-        assert torch.equal(v, b["state_dict"][k]), (k, kill_at)
+    last = "checkpoints/last.ckpt"
+    _same_weights(tmp_path / "whole" / last, tmp_path / "killed" / last, 15, (seed, kill_at))
+
+
+@pytest.mark.parametrize("term_at, saved", [(7, 7), (10, 9)])
+def test_sigterm_saves_the_step_it_stops_at_and_the_rerun_resumes_exactly(
+    dataset, tmp_path, term_at, saved
+):
+    """SIGTERM after step 7 (between periodic checkpoints, every 3 steps): the fit exits
+    143 with a message and its last.ckpt holds step 7 itself. After step 10, a validation
+    step, the signal stops that validation half-way: last.ckpt stays the periodic step 9.
+    Either way the rerun resumes there and ends with the weights and validation history of
+    a fit that never stopped."""
+    whole = _fit_process("plain_wp", dataset, tmp_path / "whole", 3, 0)
+    assert whole.returncode == 0, whole.stderr[-2000:]
+    run = tmp_path / "stopped"
+    term = ("TermAtStep", {"step": term_at})
+    stopped = _fit_process("plain_wp", dataset, run, 3, 0, killer=term)
+    assert stopped.returncode == EXIT_TERMINATED, stopped.stderr[-2000:]
+    said = "checkpoint saved at step 7" if term_at == saved else "stopped during a validation"
+    assert f"stopped by SIGTERM; {said}" in stopped.stdout
+    assert "Traceback" not in stopped.stderr
+    assert fit._readable_step(run / "checkpoints" / "last.ckpt") == saved
+    resumed = _fit_process("plain_wp", dataset, run, 3, 0)
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert f"resuming from {run / 'checkpoints' / 'last.ckpt'}" in resumed.stdout
+    last = "checkpoints/last.ckpt"
+    _same_weights(tmp_path / "whole" / last, run / last, 15, term_at)
+    assert _validations(run) == _validations(tmp_path / "whole")
+
+
+def _validations(run) -> list[tuple[str, str]]:
+    rows = (run / "metrics.csv").read_text().splitlines()
+    head = rows[0].split(",")
+    col, step = head.index("val/fde"), head.index("step")
+    return [(r.split(",")[step], r.split(",")[col]) for r in rows[1:] if r.split(",")[col]]
 
 
 def test_a_fit_killed_after_a_validation_keeps_its_best_checkpoint(dataset, tmp_path):
     """Checkpoint and validation every 5 steps, SIGKILL between two of them: the resumed fit
     has the same validation history and the same best.ckpt as a fit that never stopped
     (the checkpoint a run resumes from already holds that step's validation)."""
-    import json
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parent.parent
-
-    def fit_cmd(run, *extra):
-        cmd = [sys.executable, "-m", "lit_modules.fit"]
-        cmd += ["--config", str(config_path("plain_wp", "cpu")), "--data.root", str(dataset)]
-        cmd += ["--trainer.default_root_dir", str(run), *SMALL]
-        cmd += ["--trainer.max_steps", "15", "--trainer.val_check_interval", "5"]
-        cmd += ["--run.checkpoint_every_n_steps", "5", "--run.subset_val_every_n_steps", "0"]
-        cmd += ["--data.sample_interval", "2", *extra]
-        return subprocess.run(cmd, cwd=root, capture_output=True, text=True, timeout=600)
-
-    def validations(run):
-        rows = (run / "metrics.csv").read_text().splitlines()
-        head = rows[0].split(",")
-        col, step = head.index("val/fde"), head.index("step")
-        return [(r.split(",")[step], r.split(",")[col]) for r in rows[1:] if r.split(",")[col]]
-
-    whole = fit_cmd(tmp_path / "whole")
+    whole = _fit_process("plain_wp", dataset, tmp_path / "whole", 5, 0)
     assert whole.returncode == 0, whole.stderr[-2000:]
-    killer = {"class_path": "tests.kill_probe.KillAtStep", "init_args": {"step": 7}}
-    assert fit_cmd(tmp_path / "killed", "--trainer.callbacks+", json.dumps(killer)).returncode
-    resumed = fit_cmd(tmp_path / "killed")
+    killer = ("KillAtStep", {"step": 7})
+    assert _fit_process("plain_wp", dataset, tmp_path / "killed", 5, 0, killer=killer).returncode
+    resumed = _fit_process("plain_wp", dataset, tmp_path / "killed", 5, 0)
     assert resumed.returncode == 0 and "resuming from" in resumed.stdout, resumed.stderr[-2000:]
     a, b = (tmp_path / r / "checkpoints" for r in ("whole", "killed"))
     assert sorted(p.name for p in a.iterdir()) == sorted(p.name for p in b.iterdir())
-    assert len(validations(tmp_path / "whole")) == 3
-    assert validations(tmp_path / "killed") == validations(tmp_path / "whole")
+    assert len(_validations(tmp_path / "whole")) == 3
+    assert _validations(tmp_path / "killed") == _validations(tmp_path / "whole")
     best_a = torch.load(a / "best.ckpt", weights_only=False)
-    best_b = torch.load(b / "best.ckpt", weights_only=False)
-    assert best_a["global_step"] == best_b["global_step"]
-    for k, v in best_a["state_dict"].items():
-        assert torch.equal(v, best_b["state_dict"][k]), k
+    _same_weights(a / "best.ckpt", b / "best.ckpt", best_a["global_step"])
     # The fit reports the same best score ("best checkpoint (val FDE … m): PATH").
     assert (
         whole.stdout.splitlines()[-1].split(": ")[0]
