@@ -28,12 +28,16 @@ from datamodules.constants import NUM_COMMANDS
 OPENAPI_VERSION = "3.0.3"
 REF = "#/components/schemas/{model}"
 INFERENCE = ("/predict", "/compare")
-# The error codes each path can answer (beyond 200).
+# Every status each path answers beyond 200, exactly (the document states no other):
+# /healthz is open to probes; a token and the origin rule guard the rest.
+INFERENCE_ERRORS = (401, 403, 404, 413, 415, 422, 503)
 ERROR_CODES = {
-    "/predict": (401, 403, 404, 413, 415, 422, 503),
-    "/compare": (401, 403, 404, 413, 415, 422, 503),
+    "/healthz": (),
+    "/models": (401, 403),
+    "/predict": INFERENCE_ERRORS,
+    "/compare": INFERENCE_ERRORS,
     "/samples": (401, 403, 404, 422),
-    "/samples/{sample_id}": (401, 403, 404, 422),
+    "/samples/{sample_id}": (401, 403, 404),
 }
 
 
@@ -185,7 +189,9 @@ def document(app, models) -> dict:
             responses = op.setdefault("responses", {})
             if path in INFERENCE:
                 op["requestBody"] = body
-            for code in ERROR_CODES.get(path, ()):
+            for code in [c for c in responses if c != "200"]:
+                responses.pop(code)  # FastAPI's own 422 where no parameter can fail
+            for code in ERROR_CODES[path]:
                 model, text = ERRORS[code]
                 responses[str(code)] = {
                     "description": text,

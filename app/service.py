@@ -23,7 +23,7 @@ from fastapi import FastAPI, HTTPException, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.openapi.docs import get_swagger_ui_html
-from fastapi.responses import FileResponse, JSONResponse, RedirectResponse
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from app.inference import Batching, BatchWorker, Predictor
@@ -44,6 +44,7 @@ from lit_modules.config import ConfigError
 TOKEN_ENV = "RU_SIDECAR_API_TOKEN"
 DEFAULT_MAX_BODY = 32 * 1024 * 1024
 STATIC = Path(__file__).resolve().parent / "static"
+TEMPLATES = Path(__file__).resolve().parent / "templates"
 
 
 class SizeLimit:
@@ -196,6 +197,7 @@ def create_app(
     _sample_routes(app, samples)
     if reports is not None:
         _dashboard(app, Path(reports))
+    _landing(app, models, reports is not None)
     app.add_middleware(SizeLimit, limit=max_body_bytes)
     app.add_middleware(TokenGuard)  # no body is read for an unauthorised request
     app.add_middleware(OriginGuard, allowed=tuple(cors_origins))
@@ -215,8 +217,8 @@ OPEN_PATHS = ("/healthz",)  # liveness probes carry no credentials
 class OriginGuard:
     """ASGI middleware against cross-site requests: a browser sends a form POST to any
     site without asking (no CORS preflight), so a request whose ``Origin`` is neither the
-    server's own nor one of ``allowed`` is refused (403) before it is read. Clients that
-    are not browsers send no ``Origin``."""
+    server's own nor one of ``allowed`` is refused (403) before it is read (``/healthz``,
+    which reveals nothing, is open). Clients that are not browsers send no ``Origin``."""
 
     def __init__(self, app, allowed: tuple[str, ...] = ()):
         self.app, self.allowed = app, {o.rstrip("/") for o in allowed}
@@ -227,7 +229,12 @@ class OriginGuard:
         headers = dict(scope.get("headers") or [])
         origin = headers.get(b"origin", b"").decode("latin-1").rstrip("/")
         host = headers.get(b"host", b"").decode("latin-1")
-        if not origin or origin in self.allowed or urlsplit(origin).netloc == host:
+        if (
+            not origin
+            or scope["path"] in OPEN_PATHS
+            or origin in self.allowed
+            or urlsplit(origin).netloc == host
+        ):
             return await self.app(scope, receive, send)
         response = JSONResponse(
             {"detail": f"cross-origin request from {origin} refused; allow it with --cors-origin"},
@@ -345,6 +352,16 @@ def _dashboard(app: FastAPI, reports: Path) -> None:
         raise ConfigError(f"{reports} has no index.html: build it with python -m reports build")
     app.mount("/reports", StaticFiles(directory=str(reports), html=True), name="reports")
 
+
+def _landing(app: FastAPI, models: Models, reports: bool) -> None:
+    """``GET /``: what is served and where to go (comparison, reports, API docs)."""
+    from jinja2 import Environment, FileSystemLoader, select_autoescape
+
+    env = Environment(loader=FileSystemLoader(TEMPLATES), autoescape=select_autoescape())
+    page = env.get_template("landing.html").render(
+        models=[w.predictor.describe() for w in models.workers.values()], reports=reports
+    )
+
     @app.get("/", include_in_schema=False)
     def root():
-        return RedirectResponse("/reports/")
+        return HTMLResponse(page)

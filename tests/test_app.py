@@ -106,6 +106,11 @@ def test_health_models_docs(client):
         and "multipart/form-data" in spec["paths"]["/predict"]["post"]["requestBody"]["content"]
     )
     assert client.get("/docs").status_code == 200
+    # The front door without reports: the model served, and how to serve reports too.
+    landing = client.get("/")
+    assert landing.status_code == 200 and landing.headers["content-type"].startswith("text/html")
+    assert "<td>ru_sidecar</td>" in landing.text and "--reports DIR" in landing.text
+    assert 'href="/compare-ui"' in landing.text and 'href="/reports/"' not in landing.text
 
 
 def test_predict_json_and_multipart_match_the_model(client, served):
@@ -327,7 +332,7 @@ def test_body_limit_token_and_paths(served, monkeypatch):
     )
     assert guarded.get("/healthz").status_code == 200
     # Every other path needs the token too: documents, samples, models, reports, assets.
-    for path in ("/models", "/samples", "/openapi.json", "/docs", "/reports/", "/compare-ui"):
+    for path in ("/", "/models", "/samples", "/openapi.json", "/docs", "/reports/", "/compare-ui"):
         resp = guarded.get(path)
         assert resp.status_code == 401 and "bearer" in resp.text, path
         assert guarded.get(path, headers={"Authorization": "Bearer s3cre"}).status_code == 401
@@ -424,7 +429,14 @@ def test_dashboard_in_headless_chromium(served):
         page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
         page.on("pageerror", lambda e: errors.append(str(e)))
         page.on("requestfailed", lambda r: failed.append(r.url))
+        # The front door: the models served and the way to everything else.
         page.goto(f"http://127.0.0.1:{port}/")
+        assert page.locator("#served-models tbody tr").count() == 2
+        assert "ru_sidecar" in page.inner_text("#served-models")
+        for link in ("#compare-link", "#reports-link", "#docs-link"):
+            assert page.locator(link).count() == 1, link
+        page.click("#reports-link")
+        page.wait_for_load_state("networkidle")
         assert page.locator("#experiments").count() == 1
         page.click("#experiments a")
         page.wait_for_load_state("networkidle")
@@ -474,6 +486,31 @@ def test_dashboard_in_headless_chromium(served):
         # bird's-eye view holds the future and ru_sidecar's waypoints (red).
         assert front["drawn"] == 480 * 360 and front["black"] > 20, painted
         assert bev["black"] > 20 and bev["red"] > 0, painted
+        # ru_sidecar's slots are drawn where it puts them: at the canvas point of its most
+        # confident slot clear of every waypoint, the pixel is its colour (red).
+        slot = page.evaluate(
+            """async () => {
+                const body = await (await fetch('/samples/' + document.getElementById('sample').value)).json();
+                const answer = await (await fetch('/compare', {method: 'POST',
+                    headers: {'content-type': 'application/json'}, body: JSON.stringify(body)})).json();
+                const at = ([x, y]) => [150 - 8 * y, 340 - 8 * x];
+                const lines = Object.values(answer.predictions).flatMap((p) => p.waypoints.map(at));
+                const clear = ([u, v]) => u > 10 && u < 290 && v > 10 && v < 350 &&
+                    lines.every(([a, b]) => Math.hypot(a - u, b - v) > 12);
+                const slots = answer.predictions.ru_sidecar.slots
+                    .map((s) => [s.objectness, at(s.centre)]).filter(([, uv]) => clear(uv))
+                    .sort((a, b) => b[0] - a[0]);
+                if (!slots.length) return null;
+                const [u, v] = slots[0][1].map(Math.round);
+                const d = document.getElementById('bev-canvas').getContext('2d')
+                    .getImageData(u, v, 1, 1).data;
+                return {objectness: slots[0][0], rgba: Array.from(d), n: slots.length};
+            }"""
+        )
+        assert slot is not None, "no slot of ru_sidecar lands clear of the waypoints"
+        r, g, b, a = slot["rgba"]
+        assert a > 0 and r > 150 and g < 100 and b < 100, slot
+        assert "of" in page.inner_text("#results tbody tr:nth-child(1)")
         assert errors == [] and failed == []
         # The API docs render offline: Swagger UI's assets come from the service itself.
         page.goto(f"http://127.0.0.1:{port}/docs")

@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 
 from app.schemas import PredictRequest
 from app.service import create_app
-from tests.test_app import _jpeg, _multipart, _payload
+from tests.test_app import _jpeg, _multipart, _payload, _serving
 
 
 @pytest.fixture(scope="module")
@@ -167,42 +167,130 @@ def test_batched_answers_equal_single_answers(app, client):
 
 
 def test_health_answers_while_a_forward_runs(two_models):
-    import socket
-
+    """A forward held open (it signals when it starts, then waits): /healthz answers within
+    0.5 s while that forward is known to be running and still unfinished."""
     import httpx
-    import uvicorn
 
     app = create_app(two_models[:1])
     predictor = app.state.models.workers["ru_sidecar"].predictor
     real = predictor.forward
+    started, release, finished = threading.Event(), threading.Event(), threading.Event()
 
-    def slow(inputs):
-        time.sleep(1.5)
+    def held(inputs):
+        started.set()
+        release.wait(timeout=30)
+        try:
+            return real(inputs)
+        finally:
+            finished.set()
+
+    predictor.forward = held
+    with _serving(app) as port:
+        url = f"http://127.0.0.1:{port}"
+        answer = {}
+        call = threading.Thread(
+            target=lambda: answer.update(
+                r=httpx.post(f"{url}/predict", json=_payload(), timeout=60)
+            )
+        )
+        call.start()
+        try:
+            assert started.wait(timeout=30), "the forward never started"
+            t0 = time.perf_counter()
+            health = httpx.get(f"{url}/healthz", timeout=5)
+            took = time.perf_counter() - t0
+            assert not finished.is_set(), "the forward ended before /healthz was answered"
+            assert health.status_code == 200 and took < 0.5, took
+        finally:
+            release.set()
+            call.join(timeout=60)
+        assert finished.is_set() and answer["r"].status_code == 200
+
+
+def test_every_documented_status_is_what_the_live_server_answers(two_models, monkeypatch):
+    """For every operation of /openapi.json and every status it documents, a request made
+    to provoke that status gets exactly it from a live server (so the document lists no
+    status the server never answers); and each provocation an operation does not document
+    gets one of the statuses it does (so the server answers none it leaves out)."""
+    import httpx
+
+    from app.inference import Batching
+    from app.service import TOKEN_ENV
+
+    limit = 400_000
+    app = create_app(two_models, max_body_bytes=limit, batching=Batching(max_batch=1, max_queue=1))
+    worker = app.state.models.workers["ru_sidecar"]
+    real, gate = worker.predictor.forward, threading.Event()
+    gate.set()
+
+    def gated(inputs):
+        gate.wait(timeout=30)
         return real(inputs)
 
-    predictor.forward = slow
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    while not server.started:
-        time.sleep(0.05)
-    try:
+    worker.predictor.forward = gated
+    spec = TestClient(app).get("/openapi.json").json()
+    with _serving(app) as port:
         url = f"http://127.0.0.1:{port}"
-        slow_call = threading.Thread(
-            target=lambda: httpx.post(f"{url}/predict", json=_payload(), timeout=30)
-        )
-        slow_call.start()
-        time.sleep(0.4)  # the forward is running now
-        t0 = time.perf_counter()
-        health = httpx.get(f"{url}/healthz", timeout=5)
-        assert health.status_code == 200 and time.perf_counter() - t0 < 0.5
-        slow_call.join()
-    finally:
-        server.should_exit = True
-        thread.join(timeout=10)
+        sample = httpx.get(f"{url}/samples", params={"n": 1}).json()["samples"][0]["sample_id"]
+        gets = {"/healthz": "/healthz", "/models": "/models", "/samples": "/samples"}
+        gets["/samples/{sample_id}"] = f"/samples/{sample}"
+
+        def call(path, method, *, query="", **kw):
+            target = gets.get(path, path) + query
+            if method == "get":
+                return httpx.get(url + target, timeout=60, **kw)
+            kw.setdefault("json", _payload())
+            return httpx.post(url + target, timeout=60, **kw)
+
+        def queue_full(path, method):
+            gate.clear()  # one request held in ru_sidecar's forward fills its queue of 1
+            with ThreadPoolExecutor(1) as pool:
+                held = pool.submit(call, "/predict", "post")
+                deadline = time.monotonic() + 20
+                while worker._running + worker.queued < 1 and time.monotonic() < deadline:
+                    time.sleep(0.01)
+                r = call(path, method)
+                gate.set()
+                assert held.result().status_code == 200
+            return r
+
+        def unauthorised(path, method):
+            monkeypatch.setenv(TOKEN_ENV, "s3cret")
+            try:
+                return call(path, method)
+            finally:
+                monkeypatch.delenv(TOKEN_ENV)
+
+        provoke = {
+            "200": lambda path, m: call(path, m),
+            "401": unauthorised,
+            "403": lambda path, m: call(path, m, headers={"Origin": "https://elsewhere.example"}),
+            "404": lambda path, m: call(
+                path, m, query="x" if path.endswith("}") else "?model=nope&models=nope"
+            ),
+            "413": lambda path, m: call(path, m, content=b"{" + b" " * limit, json=None),
+            "415": lambda path, m: call(path, m, content=b"hello", json=None),
+            "422": lambda path, m: (
+                call(path, m, query="?n=0") if m == "get" else call(path, m, json={})
+            ),
+            "503": queue_full,
+        }
+        seen = {}
+        for path, item in spec["paths"].items():
+            for method, op in item.items():
+                for code in op["responses"]:
+                    got = provoke[code](path, method)
+                    seen[(method, path, code)] = got.status_code
+                    assert got.status_code == int(code), (method, path, code, got.text[:300])
+                # Every provocation the document does not list for this operation gets
+                # some status it does list (or a plain 405/404 for a route that has none).
+                for code, make in provoke.items():
+                    if code in op["responses"] or code in ("413", "415", "503"):
+                        continue
+                    got = make(path, method).status_code
+                    assert str(got) in op["responses"], (method, path, code, got)
+    assert {c for (_, _, c) in seen} == set(provoke)
+    assert len(seen) >= 30
 
 
 def _held(two_models, **batching):
