@@ -87,7 +87,7 @@ def _multipart(history=2):
     return files, data
 
 
-def test_health_models_docs(client):
+def test_health_models_docs(client, served):
     assert client.get("/healthz").json() == {
         "status": "ok",
         "models": ["ru_sidecar"],
@@ -106,11 +106,14 @@ def test_health_models_docs(client):
         and "multipart/form-data" in spec["paths"]["/predict"]["post"]["requestBody"]["content"]
     )
     assert client.get("/docs").status_code == 200
-    # The front door without reports: the model served, and how to serve reports too.
+    # The front door: the model served and the way to the reports; without reports, how
+    # to serve them.
     landing = client.get("/")
     assert landing.status_code == 200 and landing.headers["content-type"].startswith("text/html")
-    assert "<td>ru_sidecar</td>" in landing.text and "--reports DIR" in landing.text
-    assert 'href="/compare-ui"' in landing.text and 'href="/reports/"' not in landing.text
+    assert "<td>ru_sidecar</td>" in landing.text and 'href="/compare-ui"' in landing.text
+    assert 'href="/reports/"' in landing.text and "--reports DIR" not in landing.text
+    bare = TestClient(create_app(served[0])).get("/").text
+    assert 'href="/reports/"' not in bare and "--reports DIR" in bare
 
 
 def test_predict_json_and_multipart_match_the_model(client, served):
