@@ -21,6 +21,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
+from app.loadtest import claimed_png, encoded_image
 from app.service import TOKEN_ENV, create_app
 from datamodules.samples import build_inputs
 from lit_modules.checkpoint import load_module
@@ -211,48 +212,23 @@ def test_input_errors_are_422_naming_the_field(client):
     )
 
 
-def _claimed_png(width: int, height: int) -> bytes:
-    """A PNG whose header claims ``width x height`` pixels with no pixel data: decoding it
-    would fail, so a refusal naming the pixel limit shows it was never decoded."""
-    import struct
-    import zlib
-
-    def chunk(kind: bytes, data: bytes) -> bytes:
-        body = kind + data
-        return struct.pack(">I", len(data)) + body + struct.pack(">I", zlib.crc32(body))
-
-    ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
-    return (
-        b"\x89PNG\r\n\x1a\n"
-        + chunk(b"IHDR", ihdr)
-        + chunk(b"IDAT", zlib.compress(b""))
-        + chunk(b"IEND", b"")
-    )
-
-
-def _encoded(fmt: str) -> bytes:
-    buf = io.BytesIO()
-    Image.new("RGB", (32, 24), (90, 120, 150)).save(buf, format=fmt)
-    return buf.getvalue()
-
-
 def test_hostile_images_are_refused_before_decoding(served):
     ckpt, _, _ = served
     client = TestClient(create_app(ckpt, max_pixels=100_000))
     p = _payload()
-    p["images"]["left"][1] = base64.b64encode(_claimed_png(13000, 13000)).decode()
+    p["images"]["left"][1] = base64.b64encode(claimed_png(13000, 13000)).decode()
     _error(client.post("/predict", json=p), 422, "pixel limit")
     assert "images.left[1]" in client.post("/predict", json=p).text
     files, data = _multipart()
-    files[0] = ("front_0", ("bomb.png", _claimed_png(13000, 13000), "image/png"))
+    files[0] = ("front_0", ("bomb.png", claimed_png(13000, 13000), "image/png"))
     _error(client.post("/predict", files=files, data=data), 422, "pixel limit")
     p = _payload(sizes={"front": (400, 300)})  # 120,000 pixels, a real JPEG
     _error(client.post("/predict", json=p), 422, "120,000 pixels")
     p = _payload()
-    p["images"]["rear"][0] = base64.b64encode(_encoded("PNG")).decode()
+    p["images"]["rear"][0] = base64.b64encode(encoded_image("PNG")).decode()
     assert client.post("/predict", json=p).status_code == 200
     for fmt in ("GIF", "BMP", "TIFF", "WEBP", "PPM", "ICO"):
-        p["images"]["rear"][0] = base64.b64encode(_encoded(fmt)).decode()
+        p["images"]["rear"][0] = base64.b64encode(encoded_image(fmt)).decode()
         _error(client.post("/predict", json=p), 422, "not a JPEG or PNG image")
 
 

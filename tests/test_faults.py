@@ -1,6 +1,7 @@
 """Faults, injected: damaged dataset files are each reported by path under the documented
 rule with nothing else lost; a ladder SIGKILLed five times inside its fits finishes exactly
-like an uninterrupted one, and a SIGTERMed one stops at a checkpoint it resumes from; the service under a minute of mixed load answers no 5xx, drops no
+like an uninterrupted one, and a SIGTERMed one stops at a checkpoint it resumes from; the
+service under a ten-minute soak of mixed and hostile load answers no 5xx, drops no
 connection and does not grow."""
 
 from __future__ import annotations
@@ -235,18 +236,28 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+SOAK_S = float(os.environ.get("RU_SIDECAR_SOAK_S", "600"))  # CI soaks the full 10 minutes
+
+
 @pytest.mark.slow
-def test_a_minute_of_mixed_load_gets_no_5xx_and_the_server_does_not_grow(ladder):
+def test_a_soak_of_mixed_and_hostile_load_gets_no_5xx_and_the_server_does_not_grow(ladder):
+    """Ten minutes at 16 clients (``RU_SIDECAR_SOAK_S`` to shorten it locally) against the
+    real server process: valid JSON and multipart requests mixed with every hostile kind
+    (decompression bomb, GIF, booleans for numbers, an extra part, bodies over the limit,
+    broken base64 and JSON...). No 5xx, no dropped connection, every request answered the
+    documented status, and the server's resident memory grows by at most 2 % after the
+    warm-up."""
     import httpx
 
-    from app.loadtest import run_load
+    from app.loadtest import HOSTILE, run_load
 
     _, out, rc = ladder
     assert rc == 0
     ckpt = out / "runs" / "ru_sidecar" / "seed0" / "checkpoints" / "best.ckpt"
     port = _free_port()
+    serve = ["-m", "app", "--checkpoint", str(ckpt), "--port", str(port), "--max-body-mb", "1"]
     server = subprocess.Popen(
-        [sys.executable, "-m", "app", "--checkpoint", str(ckpt), "--port", str(port)],
+        [sys.executable, *serve],
         cwd=REPO,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -259,7 +270,15 @@ def test_a_minute_of_mixed_load_gets_no_5xx_and_the_server_does_not_grow(ladder)
                     break
             except httpx.TransportError:
                 time.sleep(0.1)
-        report = run_load(url, seconds=60, concurrency=16, invalid=0.25, pid=server.pid)
+        report = run_load(
+            url,
+            seconds=SOAK_S,
+            concurrency=16,
+            invalid=0.25,
+            pid=server.pid,
+            warmup_s=30,
+            max_body_bytes=2**20,
+        )
     finally:
         server.terminate()
         server.wait(timeout=30)
@@ -267,5 +286,6 @@ def test_a_minute_of_mixed_load_gets_no_5xx_and_the_server_does_not_grow(ladder)
     print(json.dumps(summary))
     assert report.server_errors == 0 and report.dropped == 0, summary
     assert report.unexpected == 0, summary
-    assert summary["statuses"]["200"] > 100 and summary["statuses"].get("422", 0) > 10
-    assert report.rss_after <= 1.10 * report.rss_before, summary
+    assert set(summary["kinds"]) == {*HOSTILE, "json", "multipart"}, summary
+    assert summary["kinds"]["multipart"] > 10 and summary["statuses"]["413"] > 0, summary
+    assert report.rss_after <= 1.02 * report.rss_before, summary
