@@ -197,8 +197,34 @@ def document(app, models) -> dict:
                     "description": text,
                     "content": {"application/json": {"schema": error_refs[model]}},
                 }
+    _links(spec)
     # FastAPI's own validation-error schemas are replaced by the service's.
     for name in ("HTTPValidationError", "ValidationError"):
         comps.pop(name, None)
     app.openapi_schema = to_openapi30(spec)
     return app.openapi_schema
+
+
+def _links(spec: dict) -> None:
+    """OpenAPI links between the operations a client chains: a listed test sample's id
+    to its inputs, and those inputs (a ready body) to ``/predict`` and ``/compare``; so a
+    stateful tester walks list → sample → prediction with real data."""
+    paths = spec["paths"]
+    op_id = {(p, m): op["operationId"] for p, item in paths.items() for m, op in item.items()}
+    listing = paths["/samples"]["get"]["responses"]["200"]
+    listing["links"] = {
+        "SampleInputs": {
+            "operationId": op_id[("/samples/{sample_id}", "get")],
+            "parameters": {"sample_id": "$response.body#/samples/0/sample_id"},
+            "description": "the first listed sample's inputs",
+        }
+    }
+    inputs = paths["/samples/{sample_id}"]["get"]["responses"]["200"]
+    inputs["links"] = {
+        name: {
+            "operationId": op_id[(path, "post")],
+            "requestBody": "$response.body",
+            "description": f"the sample's inputs sent to {path}",
+        }
+        for name, path in (("Predict", "/predict"), ("Compare", "/compare"))
+    }

@@ -1,5 +1,5 @@
 """The service under load and at its seams: a valid, complete OpenAPI document checked by
-schemathesis with every check, micro-batched answers equal to single ones, an event loop
+schemathesis with every check (positive, negative and stateful), micro-batched answers equal to single ones, an event loop
 that stays free while a forward runs, several models and their comparison, and a fuzz of
 mutated valid requests."""
 
@@ -123,6 +123,33 @@ def test_schemathesis_finds_no_failure_of_any_check_positive_or_negative(app):
     labels = {label for _, label in calls}
     assert {"POST /predict", "POST /compare", "GET /models", "GET /healthz"} <= labels
     assert {m for m, _ in calls} == {"positive", "negative"} and len(calls) >= 80
+
+
+def test_schemathesis_stateful_phase_walks_samples_to_predictions(app):
+    """Schemathesis's stateful phase over the document's links (a listed sample → its
+    inputs → /predict and /compare with them), every check on every response: no failure,
+    and the walk reaches real predictions."""
+    import schemathesis
+    from hypothesis import settings as hypothesis_settings
+
+    _images_for_schemathesis()
+    schema = schemathesis.openapi.from_asgi("/openapi.json", app)
+    seen = []
+
+    class Walk(schema.as_state_machine()):
+        def after_call(self, response, case):
+            seen.append((case.operation.label, response.status_code))
+
+    Walk.run(
+        settings=hypothesis_settings(
+            max_examples=12,
+            stateful_step_count=4,
+            deadline=None,
+            suppress_health_check=list(HealthCheck),
+        )
+    )
+    assert ("GET /samples/{sample_id}", 200) in seen, seen
+    assert {("POST /predict", 200), ("POST /compare", 200)} & set(seen), seen
 
 
 def _numbers(obj) -> list[float]:
