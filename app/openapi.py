@@ -33,11 +33,11 @@ INFERENCE = ("/predict", "/compare")
 INFERENCE_ERRORS = (401, 403, 404, 413, 415, 422, 503)
 ERROR_CODES = {
     "/healthz": (),
-    "/models": (401, 403),
+    "/models": (401, 403, 422),
     "/predict": INFERENCE_ERRORS,
     "/compare": INFERENCE_ERRORS,
     "/samples": (401, 403, 404, 422),
-    "/samples/{sample_id}": (401, 403, 404),
+    "/samples/{route}/{frame}": (401, 403, 404, 422),
 }
 
 
@@ -113,6 +113,12 @@ def multipart_schema(views: tuple[str, ...], history: int) -> dict:
             for c in "xy"
         },
     }
+    # Each field's value in the example request (a schema-valid form for generators).
+    example = example_request(views, history)
+    values = {**example["ego"], "command": example["command"]}
+    values |= dict(zip(("target_x", "target_y"), example["target_point"], strict=True))
+    for name, value in values.items():
+        props[name]["example"] = value
     return {
         "type": "object",
         "properties": props,
@@ -214,12 +220,15 @@ def _links(spec: dict) -> None:
     listing = paths["/samples"]["get"]["responses"]["200"]
     listing["links"] = {
         "SampleInputs": {
-            "operationId": op_id[("/samples/{sample_id}", "get")],
-            "parameters": {"sample_id": "$response.body#/samples/0/sample_id"},
+            "operationId": op_id[("/samples/{route}/{frame}", "get")],
+            "parameters": {
+                "route": "$response.body#/samples/0/route",
+                "frame": "$response.body#/samples/0/frame",
+            },
             "description": "the first listed sample's inputs",
         }
     }
-    inputs = paths["/samples/{sample_id}"]["get"]["responses"]["200"]
+    inputs = paths["/samples/{route}/{frame}"]["get"]["responses"]["200"]
     inputs["links"] = {
         name: {
             "operationId": op_id[(path, "post")],

@@ -12,6 +12,7 @@ from fastapi import HTTPException
 from datamodules.dataset import history_frames
 
 PICK_SEED = 0
+ROUTE_PATTERN = r"^[^/]+$"  # a route folder's name: one path segment
 
 
 class TestSampleSource:
@@ -50,7 +51,12 @@ class TestSampleSource:
         _, ds = self._split(model)
         rng = np.random.default_rng(PICK_SEED)
         picks = np.sort(rng.choice(len(ds), size=min(n, len(ds)), replace=False))
-        return [{"sample_id": ds.sample_id(int(i))} for i in picks]
+        out = []
+        for i in map(int, picks):
+            ref = ds.refs[i]
+            route = ds.routes[ref.route].info.name
+            out.append({"sample_id": ds.sample_id(i), "route": route, "frame": ref.frame})
+        return out
 
     def inputs(self, model: str | None, sample_id: str) -> tuple[dict, list]:
         predictor, ds = self._split(model)

@@ -133,7 +133,9 @@ class MessageErrorBody(BaseModel):
 
 
 class TestSample(BaseModel):
-    sample_id: str
+    sample_id: str = Field(description="<route>/<frame>: GET /samples/{route}/{frame}")
+    route: str = Field(description="the route folder")
+    frame: int = Field(description="the frame index in the route")
     fde: float | None = None
 
 

@@ -19,7 +19,8 @@ from pathlib import Path
 from urllib.parse import urlsplit
 
 import swagger_ui_bundle
-from fastapi import FastAPI, HTTPException, Query, Request
+from fastapi import Depends, FastAPI, HTTPException, Query, Request
+from fastapi import Path as PathParam
 from fastapi.concurrency import run_in_threadpool
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.openapi.docs import get_swagger_ui_html
@@ -29,7 +30,7 @@ from fastapi.staticfiles import StaticFiles
 from app.inference import Batching, BatchWorker, Predictor
 from app.inputs import DEFAULT_MAX_PIXELS, BodyTooLarge, RawInputs, decode_frames, read_inputs
 from app.openapi import document
-from app.samples import TestSampleSource
+from app.samples import ROUTE_PATTERN, TestSampleSource
 from app.schemas import (
     CompareResponse,
     Health,
@@ -214,6 +215,27 @@ def create_app(
 OPEN_PATHS = ("/healthz",)  # liveness probes carry no credentials
 
 
+def only_query(*names: str):
+    """A route dependency refusing query parameters other than ``names`` (422 naming the
+    first): a misspelt ``?modle=`` would otherwise be ignored and the default model answer."""
+
+    def check(request: Request) -> None:
+        unknown = sorted(set(request.query_params) - set(names))
+        if unknown:
+            takes = ", ".join(names) or "none"
+            raise HTTPException(
+                status_code=422,
+                detail=[
+                    {
+                        "loc": ["query", unknown[0]],
+                        "msg": f"unknown query parameter {unknown[0]!r}; this endpoint takes: {takes}",
+                    }
+                ],
+            )
+
+    return [Depends(check)]
+
+
 class OriginGuard:
     """ASGI middleware against cross-site requests: a browser sends a form POST to any
     site without asking (no CORS preflight), so a request whose ``Origin`` is neither the
@@ -281,11 +303,16 @@ def _inference_routes(app: FastAPI, models: Models) -> None:
             "queued": {k: w.queued for k, w in models.workers.items()},
         }
 
-    @app.get("/models", response_model=ModelsResponse)
+    @app.get("/models", response_model=ModelsResponse, dependencies=only_query())
     def list_models() -> dict:
         return {"models": [w.predictor.describe() for w in models.workers.values()]}
 
-    @app.post("/predict", response_model=PredictResponse, response_model_exclude_none=True)
+    @app.post(
+        "/predict",
+        response_model=PredictResponse,
+        response_model_exclude_none=True,
+        dependencies=only_query("model"),
+    )
     async def predict(
         request: Request,
         model: str | None = Query(
@@ -295,7 +322,12 @@ def _inference_routes(app: FastAPI, models: Models) -> None:
         worker = models.get(model)
         return await models.answer(worker, await read_inputs(request))
 
-    @app.post("/compare", response_model=CompareResponse, response_model_exclude_none=True)
+    @app.post(
+        "/compare",
+        response_model=CompareResponse,
+        response_model_exclude_none=True,
+        dependencies=only_query("models"),
+    )
     async def compare(
         request: Request,
         models_: str | None = Query(
@@ -310,17 +342,23 @@ def _inference_routes(app: FastAPI, models: Models) -> None:
 
 
 def _sample_routes(app: FastAPI, samples: TestSampleSource) -> None:
-    @app.get("/samples", response_model=TestSamples)
+    @app.get("/samples", response_model=TestSamples, dependencies=only_query("model", "n"))
     def list_samples(
         model: str | None = Query(None, description="whose test split (default: the first model)"),
         n: int = Query(12, ge=1, le=200),
     ) -> dict:
         return {"samples": samples.list(model, n)}
 
-    @app.get("/samples/{sample_id:path}", response_model=PredictRequest)
-    def sample_inputs(sample_id: str, model: str | None = None) -> dict:
+    @app.get(
+        "/samples/{route}/{frame}", response_model=PredictRequest, dependencies=only_query("model")
+    )
+    def sample_inputs(
+        route: str = PathParam(pattern=ROUTE_PATTERN, description="the route folder"),
+        frame: int = PathParam(ge=0, description="the frame index in the route"),
+        model: str | None = None,
+    ) -> dict:
         """A test sample's inputs as a /predict JSON body (its logged target in a header)."""
-        body, target = samples.inputs(model, sample_id)
+        body, target = samples.inputs(model, f"{route}/{frame:04d}")
         return JSONResponse(body, headers={"X-Target-Waypoints": json.dumps(target)})
 
     @app.get("/compare-ui", include_in_schema=False)

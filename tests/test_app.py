@@ -160,6 +160,9 @@ def _error(resp, status: int, field: str):
 
 
 def test_input_errors_are_422_naming_the_field(client):
+    # A misspelt query parameter is refused, not ignored (the default model would answer).
+    _error(client.post("/predict?modle=plain_wp", json=_payload()), 422, "modle")
+    _error(client.get("/samples?n=2&page=3"), 422, "page")
     p = _payload()
     p["images"]["front"] = p["images"]["front"][:1]
     _error(client.post("/predict", json=p), 422, "images.front")

@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 
 from app.schemas import PredictRequest
 from app.service import create_app
+from tests.schemathesis_hooks import register_images
 from tests.test_app import _jpeg, _multipart, _payload, _serving
 
 
@@ -62,36 +63,12 @@ def test_the_openapi_document_is_valid_and_complete(client):
     assert client.post("/predict", json=example).status_code == 200
 
 
-def _images_for_schemathesis() -> None:
-    """What the document's image formats mean, for schemathesis's generator: real JPEG and
-    PNG files (the contract's ``image-base64`` strings and multipart ``binary`` parts), so
-    that every schema-valid body is one the server must accept."""
-    import io
-
-    import schemathesis
-    from PIL import Image
-
-    files = []
-    sizes = (("JPEG", (32, 24)), ("PNG", (16, 12)), ("JPEG", (64, 48)))
-    for fmt, (w, h) in sizes:
-        buf = io.BytesIO()
-        Image.new("RGB", (w, h), (30 * w % 255, 90, 160)).save(buf, format=fmt)
-        files.append(buf.getvalue())
-    schemathesis.openapi.format(
-        "image-base64", st.sampled_from([base64.b64encode(f).decode() for f in files])
-    )
-    schemathesis.openapi.format("binary", st.sampled_from(files))
-    for media, kind in (("image/jpeg", "JPEG"), ("image/png", "PNG")):
-        ours = [f for f, (k, _) in zip(files, sizes, strict=True) if k == kind]
-        schemathesis.openapi.media_type(media, st.sampled_from(ours))
-
-
 def test_schemathesis_finds_no_failure_of_any_check_positive_or_negative(app):
     import schemathesis
     from hypothesis import Phase
     from hypothesis.errors import Unsatisfiable
 
-    _images_for_schemathesis()
+    register_images(media_types=True)
     schema = schemathesis.openapi.from_asgi("/openapi.json", app)
     failures, calls, unnegatable = [], [], []
     for mode in (schemathesis.GenerationMode.POSITIVE, schemathesis.GenerationMode.NEGATIVE):
@@ -132,7 +109,7 @@ def test_schemathesis_stateful_phase_walks_samples_to_predictions(app):
     import schemathesis
     from hypothesis import settings as hypothesis_settings
 
-    _images_for_schemathesis()
+    register_images(media_types=True)
     schema = schemathesis.openapi.from_asgi("/openapi.json", app)
     seen = []
 
@@ -148,8 +125,37 @@ def test_schemathesis_stateful_phase_walks_samples_to_predictions(app):
             suppress_health_check=list(HealthCheck),
         )
     )
-    assert ("GET /samples/{sample_id}", 200) in seen, seen
+    assert ("GET /samples/{route}/{frame}", 200) in seen, seen
     assert {("POST /predict", 200), ("POST /compare", 200)} & set(seen), seen
+
+
+def test_schemathesis_run_passes_every_phase_with_every_check(app):
+    """``schemathesis run --checks all`` against /openapi.json on a live server, as a user
+    would run it: the examples, coverage, fuzzing and stateful phases, no failure and no
+    error (the seed is printed by the tool)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    tool = Path(sys.executable).with_name("schemathesis")
+    env = {**os.environ, "SCHEMATHESIS_HOOKS": "tests.schemathesis_hooks"}
+    env["PYTHONPATH"] = str(Path(__file__).resolve().parent.parent)
+    with _serving(app) as port:
+        url = f"http://127.0.0.1:{port}/openapi.json"
+        run = subprocess.run(
+            [str(tool), "run", url, "--checks", "all", "--max-examples", "10", "--workers", "1"],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=600,
+        )
+    summary = run.stdout[run.stdout.rfind("SUMMARY") :]
+    print(summary)
+    assert run.returncode == 0, run.stdout[-4000:]
+    for phase in ("Examples", "Coverage", "Fuzzing", "Stateful"):
+        assert f"✅ {phase}" in summary, summary
+    assert "No issues found" in summary
 
 
 def _numbers(obj) -> list[float]:
@@ -260,11 +266,17 @@ def test_every_documented_status_is_what_the_live_server_answers(two_models, mon
         url = f"http://127.0.0.1:{port}"
         sample = httpx.get(f"{url}/samples", params={"n": 1}).json()["samples"][0]["sample_id"]
         gets = {"/healthz": "/healthz", "/models": "/models", "/samples": "/samples"}
-        gets["/samples/{sample_id}"] = f"/samples/{sample}"
+        one = "/samples/{route}/{frame}"
+        gets[one] = f"/samples/{sample}"
+        # What makes each GET fail: an unknown model or sample, a parameter out of range.
+        missing = {one: "/samples/no_such_route/0000"}
+        malformed = {"/samples": "/samples?n=0", one: "/samples/x/not-a-frame"}
+        malformed["/models"] = "/models?modle=ru_sidecar"  # an unknown query parameter
 
-        def call(path, method, *, query="", **kw):
-            target = gets.get(path, path) + query
+        def call(path, method, *, query="", target=None, **kw):
+            target = target or gets.get(path, path) + query
             if method == "get":
+                kw.pop("json", None)
                 return httpx.get(url + target, timeout=60, **kw)
             kw.setdefault("json", _payload())
             return httpx.post(url + target, timeout=60, **kw)
@@ -293,13 +305,14 @@ def test_every_documented_status_is_what_the_live_server_answers(two_models, mon
             "401": unauthorised,
             "403": lambda path, m: call(path, m, headers={"Origin": "https://elsewhere.example"}),
             "404": lambda path, m: call(
-                path, m, query="x" if path.endswith("}") else "?model=nope&models=nope"
+                path,
+                m,
+                target=missing.get(path),
+                query="?models=nope" if path == "/compare" else "?model=nope",
             ),
             "413": lambda path, m: call(path, m, content=b"{" + b" " * limit, json=None),
             "415": lambda path, m: call(path, m, content=b"hello", json=None),
-            "422": lambda path, m: (
-                call(path, m, query="?n=0") if m == "get" else call(path, m, json={})
-            ),
+            "422": lambda path, m: call(path, m, target=malformed.get(path), json={}),
             "503": queue_full,
         }
         seen = {}
@@ -395,6 +408,8 @@ def test_test_samples_of_a_model_are_valid_requests(client):
     assert len(target) == 6
     assert client.post("/predict", json=r.json()).status_code == 200
     assert client.get("/samples/routes_x/0001").status_code == 404
+    assert samples[0]["sample_id"] == f"{samples[0]['route']}/{samples[0]['frame']:04d}"
+    assert client.get(f"/samples/{samples[0]['route']}/frame-one").status_code == 422
 
 
 MUTATIONS = st.sampled_from(
