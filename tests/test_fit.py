@@ -363,7 +363,7 @@ def test_a_fit_killed_after_a_validation_keeps_its_best_checkpoint(dataset, tmp_
     assert sorted(p.name for p in a.iterdir()) == sorted(p.name for p in b.iterdir())
     assert len(_validations(tmp_path / "whole")) == 3
     assert _validations(tmp_path / "killed") == _validations(tmp_path / "whole")
-    best_a = torch.load(a / "best.ckpt", weights_only=False)
+    best_a = torch.load(a / "best.ckpt", weights_only=True)
     _same_weights(a / "best.ckpt", b / "best.ckpt", best_a["global_step"])
     # The fit reports the same best score ("best checkpoint (val FDE … m): PATH").
     assert (
