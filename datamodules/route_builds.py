@@ -11,6 +11,7 @@ from typing import Any
 
 from datamodules.lmdrive.reader import Route, RouteInfo
 from datamodules.parallel import Engine, map_jobs
+from datamodules.progress import progress_bar
 
 REBUILT_FROM = ("stale", "foreign", "corrupt")
 
@@ -48,11 +49,9 @@ def run_route_builds(
 ) -> tuple[list[dict], float]:
     """Every job's row, sorted by route, and the wall time; a Ray task that failed twice
     becomes a failed row of its route."""
-    from tqdm import tqdm
-
     results: list[dict] = []
     t0 = time.perf_counter()
-    bar = tqdm(total=len(jobs), desc=desc, unit="route", disable=not progress)
+    bar = progress_bar(len(jobs), desc, "routes", progress)
     for res in map_jobs(run, jobs, engine):
         if "job" in res:
             res = {"route": res.pop("job").info.name, **res, "frames": 0}

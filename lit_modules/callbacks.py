@@ -1,9 +1,11 @@
 """Training-protocol callbacks: subset validation every M steps; the periodic checkpoint
 that a resumed run continues from; the checkpoint a SIGTERM leaves; the training clock;
-and the checkpoint writer that makes every checkpoint atomic."""
+progress lines without a terminal; and the checkpoint writer that makes every checkpoint
+atomic."""
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from pathlib import Path
@@ -15,6 +17,7 @@ from lightning.pytorch.plugins.io import TorchCheckpointIO
 from lightning.pytorch.utilities.exceptions import SIGTERMException
 
 from datamodules.files import atomic_write
+from datamodules.progress import every_s, on_terminal, progress_line
 from lit_modules.metrics import ADE, FDE
 
 
@@ -118,6 +121,50 @@ class TrainClock(L.Callback):
 
     def load_state_dict(self, state_dict: dict) -> None:
         self.train_s = float(state_dict.get("train_s", 0.0))
+
+
+class ProgressLog(L.Callback):
+    """Without a terminal (output to a file, a ladder's ``fit.log``) or with the progress
+    bar off, a line every ``every`` seconds (``RU_SIDECAR_PROGRESS_S``, default 30): steps
+    done of the run's total, steps/s, ETA, epoch, loss and samples/s."""
+
+    def __init__(self, every: float | None = None):
+        self.every = every
+        self.active = False
+
+    def on_train_start(self, trainer, pl_module) -> None:
+        self.active = trainer.is_global_zero and (
+            trainer.progress_bar_callback is None or not on_terminal()
+        )
+        self.period = every_s() if self.every is None else self.every
+        self.start = self.last = time.monotonic()
+        self.first_step, self.samples = trainer.global_step, 0
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        if not self.active:
+            return
+        waypoints = batch.get("targets", {}).get("waypoints") if isinstance(batch, dict) else None
+        self.samples += len(waypoints) if waypoints is not None else 0
+        now = time.monotonic()
+        if now - self.last < self.period:
+            return
+        self.last = now
+        elapsed = max(now - self.start, 1e-9)
+        steps = trainer.global_step - self.first_step
+        loss = outputs.get("loss") if isinstance(outputs, dict) else outputs
+        figures = [f"epoch={trainer.current_epoch}"]
+        if loss is not None:
+            figures.append(f"loss={float(loss):.4f}")
+        figures.append(f"samples/s={self.samples / elapsed:.1f}")
+        total = trainer.estimated_stepping_batches
+        line = progress_line(
+            trainer.global_step,
+            total if math.isfinite(total) else None,
+            steps / elapsed,
+            "steps",
+            " ".join(figures),
+        )
+        print(f"fit: {line}", flush=True)
 
 
 class SaveOnTerminate(L.Callback):

@@ -29,6 +29,7 @@ from datamodules.datamodule import LMDriveDataModule
 from datamodules.errors import EXIT_TERMINATED, command
 from lit_modules.callbacks import (
     AtomicCheckpointIO,
+    ProgressLog,
     SaveOnTerminate,
     StepCheckpoint,
     SubsetValidation,
@@ -120,6 +121,7 @@ class LadderCLI(LightningCLI):
                 monitor=MONITOR, mode="min", patience=run.early_stop_patience, check_finite=False
             ),
             TrainClock(),
+            ProgressLog(),
             SaveOnTerminate(ckpt_dir),
         ]
         if run.subset_val_every_n_steps > 0:

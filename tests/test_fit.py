@@ -58,11 +58,17 @@ def _fit(config_id: str, root, run_dir, steps: int, *extra: str) -> int:
     )
 
 
-def test_fit_checkpoints_provenance_and_resume(dataset, tmp_path, capsys):
+def test_fit_checkpoints_provenance_and_resume(dataset, tmp_path, capsys, monkeypatch):
     run = tmp_path / "run"
+    monkeypatch.setenv("RU_SIDECAR_PROGRESS_S", "0")  # a progress line at every step
     assert _fit("ru_sidecar", dataset, run, 6) == 0
     out = capsys.readouterr().out
     assert "best checkpoint" in out and "validation: ADE" in out
+    # Output captured (no terminal), progress bar off: the fit still says how far it is.
+    progress = [line for line in out.splitlines() if line.startswith("fit: ")]
+    assert [line.split()[1] for line in progress] == [f"{s}/6" for s in range(1, 7)]
+    assert progress[-1].startswith("fit: 6/6 steps (100 %)") and "ETA 0:00:00" in progress[-1]
+    assert all("loss=" in line and "samples/s=" in line for line in progress)
     ck = run / "checkpoints"
     assert (
         (ck / "best.ckpt").exists()

@@ -30,6 +30,7 @@ from datamodules.lmdrive.conventions import (
     rig_as_json,
 )
 from datamodules.parallel import Engine, map_jobs
+from datamodules.progress import progress_bar
 from datamodules.provenance import git_revision
 from datamodules.sim.demand import Densities
 from datamodules.sim.dense import has_dense_targets
@@ -445,8 +446,6 @@ def _generate_locked(
 ) -> dict:
     """:func:`generate` holding the output folder's lock: the partial routes it cleans up
     can only be its own or a dead process's."""
-    from tqdm import tqdm
-
     from datamodules.errors import DataError
 
     _clean_partial(out)
@@ -454,7 +453,7 @@ def _generate_locked(
     jobs = [RouteJob(i, seed, preset, out, frozenset(excluded)) for i in range(preset.routes)]
     results: list[dict] = []
     t0 = time.perf_counter()
-    bar = tqdm(total=len(jobs), desc=f"generate {preset.name}", unit="route", disable=not progress)
+    bar = progress_bar(len(jobs), f"generate {preset.name}", "routes", progress)
     try:
         for res in map_jobs(run_route, jobs, engine, initializer=_init_worker):
             results.append(res)
