@@ -41,6 +41,7 @@ CLASS_ID = {name: i for i, name in enumerate(CLASSES)}
 VEHICLE, PEDESTRIAN, CYCLIST = (CLASS_ID[c] for c in CLASSES)
 N_CLASSES = len(CLASSES)
 K = 5  # selected actors
+KS = (3, 5)  # the K of Recall@K and Precision@K in the actor-interface health
 N_SLOTS = 16  # the student interface's actor slots
 # Output scales of the slot heads (a unit output is this much), also the units in which the
 # scaled sidecar regression terms are measured, so that each starts near 1.
@@ -62,6 +63,7 @@ TTC_THRESHOLD_S = 3.0
 MIN_CLOSING_SPEED_MPS = 0.1
 CORRIDOR_RADIUS_M = 3.5  # route-corridor radius, for c_lane and c_overlap
 ACTOR_RADIUS_M = 50.0
+NEAR_M = 20.0  # "near" road users: the actor-count slices, centre errors, probes
 HIGH_RELEVANCE = 3.0  # the "high relevance score present" slice (project choice)
 EGO_PATH_FRAMES = T * WAYPOINT_STRIDE  # hindsight ego path: the waypoint horizon, every frame
 MIN_VIEW_DEPTH_M = 0.1

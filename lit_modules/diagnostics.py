@@ -1,35 +1,55 @@
-"""The health of a student model's actor interface, per sample and as torchmetrics.
+"""The health of a student model's actor interface: per sample, then as named values.
 
-One function, :func:`slot_report`, turns a student model's output and the sidecar group
-into per-sample values; evaluation writes them into the records and
-:class:`ActorInterfaceHealth` aggregates the same values at every validation:
+:func:`slot_report` turns a student model's output and the sidecar group into per-sample
+values; evaluation writes them into the records. :func:`interface_health` is the one
+computation of the named values from such per-sample values: validation
+(:class:`ActorInterfaceHealth`, ``val_actor/*``), each run's ``….diagnostics.json`` and the
+analysis (``results.json``, from the records) all call it, so the three agree exactly:
 
-* matched-slot centre error (median, and for actors within 20 m and 50 m);
+* matched-slot centre error (median, and for actors within ``NEAR_M`` and
+  ``ACTOR_RADIUS_M``);
 * slot diversity: the mean pairwise distance of the slot centres against that of the
   sample's actors (a collapsed interface puts every slot in one patch);
 * objectness AUROC of matched against unmatched slots;
 * Recall@K / Precision@K of the model's own top K over *all* relevant actors (the
-  paper's framing: a relevant actor no slot is matched to is a miss), beside the
-  matched-only figures of :mod:`lit_modules.metrics`;
+  paper's framing: a relevant actor no slot is matched to is a miss; ``recall@5_own``),
+  beside the matched-only figures (``recall@5_matched``), for every K of ``KS``;
 * Dyn-ADE / Dyn-FDE of the selected, matched slots' futures against a constant-velocity
   forecast of the same actors from their current state.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
 import torch
 from torchmetrics import Metric
 from torchmetrics.functional.classification import binary_auroc
 
-from datamodules.constants import T_A, WAYPOINT_STEP_S
+from datamodules.constants import ACTOR_RADIUS_M, KS, NEAR_M, T_A, WAYPOINT_STEP_S, K
 from datamodules.samples import Sidecar
 from lit_modules.matching import greedy_match
 from lit_modules.metrics import _l2, dynamics_errors, selector_counts
 from lit_modules.outputs import StudentOutput
+from lit_modules.records import (
+    DYN_COLUMNS,
+    DYN_CV_COLUMNS,
+    OWN_HITS,
+    SELECTOR_COUNTS,
+    SLOT_SPREADS,
+)
 
-NEAR_M = 20.0
-FAR_M = 50.0
-KS = (3, 5)
+# The per-sample values :func:`interface_health` reads (the records' columns of the same names).
+PER_SAMPLE = (
+    "n_relevant",
+    *SELECTOR_COUNTS,
+    *OWN_HITS,
+    *DYN_COLUMNS,
+    *DYN_CV_COLUMNS,
+    *SLOT_SPREADS,
+)
 
 
 def mean_pairwise_distance(xy: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -88,89 +108,104 @@ def slot_report(out: StudentOutput, sidecar: Sidecar) -> dict[str, torch.Tensor]
     return report
 
 
+@dataclass(frozen=True)
+class SlotValues:
+    """Slot-level values, concatenated over samples: each matched slot's centre error and
+    its actor's distance, and every slot's objectness and whether it is matched."""
+
+    centre_err: np.ndarray
+    actor_dist: np.ndarray
+    objectness: np.ndarray
+    matched: np.ndarray
+
+
+def _ratio(col: Mapping[str, np.ndarray], num: str, den: str) -> float:
+    d = np.nansum(col[den].astype(float))
+    return float(np.nansum(col[num].astype(float)) / d) if d > 0 else float("nan")
+
+
+def _median(x: np.ndarray) -> float:
+    return float(np.median(x)) if len(x) else float("nan")
+
+
+def _auroc(objectness: np.ndarray, matched: np.ndarray) -> float:
+    """Matched against unmatched slots, by their objectness (NaN without both kinds)."""
+    if not len(matched) or matched.all() or not matched.any():
+        return float("nan")
+    scores = torch.from_numpy(objectness.astype(np.float32))
+    return float(binary_auroc(scores, torch.from_numpy(matched.astype(np.int64))))
+
+
+def interface_health(
+    col: Mapping[str, np.ndarray], slots: SlotValues | None = None, ks: tuple[int, ...] = KS
+) -> dict[str, float]:
+    """The named actor-interface values from per-sample values ``col`` (the ``PER_SAMPLE``
+    names, one entry per sample): Recall@K / Precision@K in both framings, Dyn-ADE / Dyn-FDE
+    and, with ``slots``, the constant-velocity forecast, slot diversity, centre-error medians
+    and objectness AUROC. Records without the own-top-K columns pass no ``slots``."""
+    out = {f"recall@{k}_matched": _ratio(col, f"sel_hits@{k}", "sel_relevant") for k in ks}
+    out |= {f"precision@{k}_matched": _ratio(col, f"sel_hits@{k}", f"sel_top@{k}") for k in ks}
+    out["dyn_ade"] = _ratio(col, "dyn_ade_sum", "dyn_ade_n")
+    out["dyn_fde"] = _ratio(col, "dyn_fde_sum", "dyn_fde_n")
+    if slots is None:
+        return out
+    n = len(col["n_relevant"])
+    for k in ks:
+        out[f"recall@{k}_own"] = _ratio(col, f"own_hits@{k}", "n_relevant")
+        hits = np.nansum(col[f"own_hits@{k}"].astype(float))
+        out[f"precision@{k}_own"] = float(hits / (k * n)) if n else float("nan")
+    out["dyn_cv_ade"] = _ratio(col, "dyn_cv_ade_sum", "dyn_ade_n")
+    out["dyn_cv_fde"] = _ratio(col, "dyn_cv_fde_sum", "dyn_fde_n")
+    slot, actor = col["slot_spread"].astype(float), col["actor_spread"].astype(float)
+    both = np.isfinite(slot) & np.isfinite(actor)
+    spread = actor[both].sum()
+    out["slot_diversity"] = float(slot[both].sum() / spread) if spread > 0 else float("nan")
+    err, dist = slots.centre_err.astype(float), slots.actor_dist.astype(float)
+    out["centre_err_median"] = _median(err)
+    out[f"centre_err_median_{NEAR_M:.0f}m"] = _median(err[dist <= NEAR_M])
+    out[f"centre_err_median_{ACTOR_RADIUS_M:.0f}m"] = _median(err[dist <= ACTOR_RADIUS_M])
+    out["objectness_auroc"] = _auroc(slots.objectness, slots.matched.astype(bool))
+    return out
+
+
 class ActorInterfaceHealth(Metric):
-    """Every quantity of :func:`slot_report`, aggregated: sums for the ratios, the matched
-    centre errors and objectness scores kept whole for medians and the AUROC."""
+    """:func:`interface_health` over every validation or evaluation batch: the per-sample
+    values of :func:`slot_report` are kept whole (concatenated, also under DDP), so the
+    result is the analysis's own computation on the same values."""
 
     full_state_update = False
-    SUMS = (
-        "slot_spread",
-        "actor_spread",
-        "n_relevant",
-        *[f"own_hits@{k}" for k in KS],
-        *[f"sel_hits@{k}" for k in KS],
-        *[f"sel_top@{k}" for k in KS],
-        "sel_relevant",
-        "dyn_ade_sum",
-        "dyn_ade_n",
-        "dyn_fde_sum",
-        "dyn_fde_n",
-        "dyn_cv_ade_sum",
-        "dyn_cv_fde_sum",
-        "samples",
-    )
+    SLOT_STATES = ("err", "dist", "obj", "is_matched")
 
-    def __init__(self, k: int = 5, **kwargs):
+    def __init__(self, k: int = K, **kwargs):
+        """``k``: the model's own top K; the values are reported for every K of ``KS`` up to it."""
         super().__init__(**kwargs)
-        self.k = k
-        for name in self.SUMS:
-            self.add_state(
-                _state(name), torch.tensor(0.0, dtype=torch.float64), dist_reduce_fx="sum"
-            )
-        for name in ("err", "dist", "obj", "is_matched"):
-            self.add_state(name, [], dist_reduce_fx="cat")
+        self.ks = tuple(x for x in KS if x <= k)
+        for name in (*PER_SAMPLE, *self.SLOT_STATES):
+            self.add_state(_state(name), [], dist_reduce_fx="cat")
+
+    def _append(self, name: str, value: torch.Tensor) -> None:
+        getattr(self, _state(name)).append(value.detach().reshape(-1))
 
     def update(self, report: dict[str, torch.Tensor]) -> None:
-        both = torch.isfinite(report["slot_spread"]) & torch.isfinite(report["actor_spread"])
-        for name in self.SUMS:
-            if name == "samples":
-                value = torch.tensor(report["matched"].shape[0])
-            elif name in ("slot_spread", "actor_spread"):
-                value = report[name][both].double().sum()
-            else:
-                value = report[name].double().sum()
-            setattr(self, _state(name), getattr(self, _state(name)) + value)
+        for name in PER_SAMPLE:
+            self._append(name, report[name])
         ok = report["matched"] >= 0
-        self.err.append(report["centre_err"][ok])
-        self.dist.append(report["actor_dist"][ok])
-        self.obj.append(report["objectness"].reshape(-1))
-        self.is_matched.append(ok.reshape(-1))
+        self._append("err", report["centre_err"][ok])
+        self._append("dist", report["actor_dist"][ok])
+        self._append("obj", report["objectness"])
+        self._append("is_matched", ok)
 
     def compute(self) -> dict[str, torch.Tensor]:
-        s = {name: getattr(self, _state(name)) for name in self.SUMS}
-        err, dist = _cat(self.err), _cat(self.dist)
-        obj, is_matched = _cat(self.obj), _cat(self.is_matched).bool()
-        nan = torch.tensor(torch.nan)
-
-        def ratio(a: str, b: str) -> torch.Tensor:
-            return (s[a] / s[b]).float() if s[b] > 0 else nan
-
-        def median(x: torch.Tensor) -> torch.Tensor:
-            return x.median() if x.numel() else nan
-
-        both = is_matched.any() and not is_matched.all()
-        k = self.k
-        return {
-            "centre_err_median": median(err),
-            "centre_err_median_20m": median(err[dist <= NEAR_M]),
-            "centre_err_median_50m": median(err[dist <= FAR_M]),
-            "slot_diversity": ratio("slot_spread", "actor_spread"),
-            "objectness_auroc": binary_auroc(obj, is_matched.long()) if both else nan,
-            f"recall@{k}_own": ratio(f"own_hits@{k}", "n_relevant"),
-            f"precision@{k}_own": (s[f"own_hits@{k}"] / (k * s["samples"])).float()
-            if s["samples"] > 0
-            else nan,
-            f"recall@{k}_matched": ratio(f"sel_hits@{k}", "sel_relevant"),
-            f"precision@{k}_matched": ratio(f"sel_hits@{k}", f"sel_top@{k}"),
-            "dyn_ade": ratio("dyn_ade_sum", "dyn_ade_n"),
-            "dyn_fde": ratio("dyn_fde_sum", "dyn_fde_n"),
-            "dyn_cv_ade": ratio("dyn_cv_ade_sum", "dyn_ade_n"),
-            "dyn_cv_fde": ratio("dyn_cv_fde_sum", "dyn_fde_n"),
-        }
+        values = {name: _cat(getattr(self, _state(name))).cpu().numpy() for name in PER_SAMPLE}
+        err, dist, obj, is_matched = (
+            _cat(getattr(self, _state(name))).cpu().numpy() for name in self.SLOT_STATES
+        )
+        health = interface_health(values, SlotValues(err, dist, obj, is_matched), self.ks)
+        return {k: torch.tensor(v, dtype=torch.float64) for k, v in health.items()}
 
 
 def _state(name: str) -> str:
-    return "sum_" + name.replace("@", "_at_")
+    return "cat_" + name.replace("@", "_at_")
 
 
 def _cat(x) -> torch.Tensor:

@@ -118,6 +118,24 @@ def dynamics_loss(futures, selected, sidecar, matched, scaled: bool = False) -> 
     return F.l1_loss(futures[mask] / unit, target[mask] / unit)
 
 
+def teacher_alignment_loss(
+    wp: torch.Tensor, teacher: torch.Tensor, w: LossWeights
+) -> dict[str, torch.Tensor]:
+    """L_dist's waypoint terms (DESIGN §7, teacher alignment), unweighted, each only where its
+    λ is on: the student's waypoints ``wp [B, T, 2]`` against the simulator-state teacher's
+    ``teacher [B, T, 2]`` at every step (L_wpd), at the final step (L_final) and
+    horizon-weighted (L_fwdT). The teacher predicts every step, so no step is masked."""
+    full = torch.ones(teacher.shape[:2], dtype=torch.bool, device=teacher.device)
+    terms: dict[str, torch.Tensor] = {}
+    if w.wpd > 0:
+        terms["wpd"] = waypoint_loss(wp, teacher, full)
+    if w.final > 0:
+        terms["final"] = waypoint_loss(wp[:, -1:], teacher[:, -1:], full[:, -1:])
+    if w.fwdT > 0:
+        terms["fwdT"] = waypoint_loss(wp, teacher, full, horizon_weights(wp.shape[1], wp.device))
+    return terms
+
+
 def compute_losses(
     out: WaypointOutput | StudentOutput, batch: dict, w: LossWeights
 ) -> dict[str, torch.Tensor]:
@@ -144,16 +162,7 @@ def compute_losses(
         if w.dyn > 0:
             terms["dyn"] = dynamics_loss(out["futures"], out["selected"], sc, matched, w.scaled)
     if w.uses_teacher():
-        teacher = batch["teacher"]["teacher_waypoints"]
-        full = torch.ones(teacher.shape[:2], dtype=torch.bool, device=teacher.device)
-        if w.wpd > 0:
-            terms["wpd"] = waypoint_loss(wp, teacher, full)
-        if w.final > 0:
-            terms["final"] = waypoint_loss(wp[:, -1:], teacher[:, -1:], full[:, -1:])
-        if w.fwdT > 0:
-            terms["fwdT"] = waypoint_loss(
-                wp, teacher, full, horizon_weights(wp.shape[1], wp.device)
-            )
+        terms |= teacher_alignment_loss(wp, batch["teacher"]["teacher_waypoints"], w)
     total = sum(getattr(w, k) * v for k, v in terms.items())
     terms["total"] = total
     return terms

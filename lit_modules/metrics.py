@@ -1,5 +1,6 @@
-"""Waypoint and actor metrics as torchmetrics ``Metric``s with sum-reduced states (correct
-for any batch size and under DDP; inputs are never mutated).
+"""Waypoint metrics as torchmetrics ``Metric``s with sum-reduced states (correct for any
+batch size and under DDP; inputs are never mutated), and the per-sample selector counts and
+actor-future errors that :mod:`lit_modules.diagnostics` turns into Recall@K and Dyn-FDE.
 
 Masks (DESIGN §9): a sample's ADE is the mean L2 over its valid steps and ADE the mean
 over samples with at least one valid step; FDE is the L2 at the final horizon over samples
@@ -117,56 +118,3 @@ def dynamics_errors(futures, selected, matched, actor_future, actor_future_mask)
     )
     last = mask[..., -1]
     return per_slot.sum(1), (n > 0).sum(1), (err[..., -1] * last).sum(1), last.sum(1)
-
-
-class _SelectorMetric(Metric):
-    full_state_update = False
-    higher_is_better = True
-
-    def __init__(self, k: int, **kwargs):
-        super().__init__(**kwargs)
-        self.k = k
-        self.add_state("hits", torch.tensor(0, dtype=torch.int64), dist_reduce_fx="sum")
-        self.add_state("total", torch.tensor(0, dtype=torch.int64), dist_reduce_fx="sum")
-
-    def compute(self) -> torch.Tensor:
-        return (self.hits / self.total).float() if self.total > 0 else torch.tensor(float("nan"))
-
-
-class RecallAtK(_SelectorMetric):
-    """Share of relevant matched slots that the selector ranks in its top K (among matched
-    slots): ``update(scores [B, N], matched [B, N], relevant [B, A])``."""
-
-    def update(self, scores, matched, relevant) -> None:
-        hits, _, rel = selector_counts(scores, matched, relevant, self.k)
-        self.hits += hits.sum()
-        self.total += rel.sum()
-
-
-class PrecisionAtK(_SelectorMetric):
-    """Share of the selector's top K matched slots whose actor is relevant."""
-
-    def update(self, scores, matched, relevant) -> None:
-        hits, top, _ = selector_counts(scores, matched, relevant, self.k)
-        self.hits += hits.sum()
-        self.total += top.sum()
-
-
-class DynADE(_Mean):
-    """Mean L2 of the selected, matched slots' predicted future positions over their valid
-    steps, averaged over such slots: ``update(futures [B, K, T_a, 6], selected [B, K],
-    matched [B, N], actor_future [B, A, T_a, 6], actor_future_mask [B, A, T_a])``."""
-
-    def update(self, futures, selected, matched, actor_future, actor_future_mask) -> None:
-        s, n, _, _ = dynamics_errors(futures, selected, matched, actor_future, actor_future_mask)
-        self.total += s.double().sum()
-        self.count += n.sum()
-
-
-class DynFDE(_Mean):
-    """L2 at the last actor-future step, over selected, matched slots whose last step is valid."""
-
-    def update(self, futures, selected, matched, actor_future, actor_future_mask) -> None:
-        _, _, s, n = dynamics_errors(futures, selected, matched, actor_future, actor_future_mask)
-        self.total += s.double().sum()
-        self.count += n.sum()

@@ -18,7 +18,9 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
+from datamodules.constants import KS
 from datamodules.errors import UserError
+from lit_modules.diagnostics import SlotValues, interface_health
 from lit_modules.drive import RESULTS as DRIVES
 from lit_modules.drive import SCENARIO_RESULTS as SCENARIO_DRIVES
 from lit_modules.drive import SCRIPTED_RESULTS as SCRIPTED_DRIVES
@@ -256,10 +258,14 @@ def bootstrap_ci(
     return float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))
 
 
-def paired(sets, config: str, baseline: str, seeds: list[int], route_idx, n_routes) -> dict:
+def paired(
+    sets, config: str, baseline: str, seeds: list[int], route_idx, route_names: list[str]
+) -> dict:
     """Route-level ΔFDE = FDE_base(route) - FDE_config(route), per seed, averaged over seeds
-    (the route bootstrap), beside the seed-aware figures of the seed × route matrix: the
-    two-level bootstrap, the variance components and the design's power."""
+    (the route bootstrap; each route's Δ in ``route_delta``, for the report's distribution),
+    beside the seed-aware figures of the seed × route matrix: the two-level bootstrap, the
+    variance components and the design's power."""
+    n_routes = len(route_names)
     base = np.array([route_means(sets[(baseline, s)].fde, route_idx, n_routes) for s in seeds])
     conf = np.array([route_means(sets[(config, s)].fde, route_idx, n_routes) for s in seeds])
     diff = base - conf
@@ -278,6 +284,7 @@ def paired(sets, config: str, baseline: str, seeds: list[int], route_idx, n_rout
         "wins": wins,
         "routes": len(d),
         "win_rate": wins / len(d) if len(d) else None,
+        "route_delta": dict(zip(np.asarray(route_names)[keep].tolist(), d.tolist(), strict=True)),
     } | seed_aware(grid, float(base[:, keep].mean()))
 
 
@@ -508,75 +515,43 @@ def actor_count_table(a: Aligned) -> list[dict]:
     return out
 
 
-def _ratio(col: dict, num: str, den: str) -> float:
-    d = np.nansum(col[den].astype(float))
-    return float(np.nansum(col[num].astype(float)) / d) if d > 0 else float("nan")
-
-
-def interface_health(rs: RecordSet) -> dict[str, float]:
-    """A student row's actor-interface diagnostics from its records (one seed)."""
+def record_health(rs: RecordSet) -> dict[str, float]:
+    """A student row's actor-interface health from its records (one seed): the records'
+    per-sample columns into :func:`lit_modules.diagnostics.interface_health`, the function
+    that wrote the run's ``….diagnostics.json``."""
     col = rs.columns
-    out = {
-        "recall@3": _ratio(col, "sel_hits@3", "sel_relevant"),
-        "recall@5": _ratio(col, "sel_hits@5", "sel_relevant"),
-        "precision@3": _ratio(col, "sel_hits@3", "sel_top@3"),
-        "precision@5": _ratio(col, "sel_hits@5", "sel_top@5"),
-        "dyn_ade": _ratio(col, "dyn_ade_sum", "dyn_ade_n"),
-        "dyn_fde": _ratio(col, "dyn_fde_sum", "dyn_fde_n"),
-    }
-    if "own_hits@5" not in col:
-        return out
-    n = len(rs.fde)
-    for k in (3, 5):
-        out[f"recall@{k}_own"] = _ratio(col, f"own_hits@{k}", "n_relevant")
-        out[f"precision@{k}_own"] = float(np.nansum(col[f"own_hits@{k}"].astype(float)) / (k * n))
-    out["dyn_cv_ade"] = _ratio(col, "dyn_cv_ade_sum", "dyn_ade_n")
-    out["dyn_cv_fde"] = _ratio(col, "dyn_cv_fde_sum", "dyn_fde_n")
-    both = np.isfinite(col["slot_spread"].astype(float)) & np.isfinite(
-        col["actor_spread"].astype(float)
-    )
-    spread = col["actor_spread"].astype(float)[both].sum()
-    out["slot_diversity"] = (
-        float(col["slot_spread"].astype(float)[both].sum() / spread) if spread > 0 else float("nan")
-    )
-    err = np.concatenate(
-        [np.asarray(e, dtype=float) for e in col["slot_centre_err"] if e is not None]
-        or [np.zeros(0)]
-    )
-    dist = np.concatenate(
-        [np.asarray(e, dtype=float) for e in col["slot_actor_dist"] if e is not None]
-        or [np.zeros(0)]
-    )
-    for name, m in (("", np.ones(len(err), bool)), ("_20m", dist <= 20.0), ("_50m", dist <= 50.0)):
-        out[f"centre_err_median{name}"] = float(np.median(err[m])) if m.any() else float("nan")
-    out["objectness_auroc"] = _auroc(col["slot_objectness"], col["slot_matched"])
-    return out
+    if f"own_hits@{KS[-1]}" not in col:  # records from before the own top-K columns
+        return interface_health(col)
+    slots = SlotValues(*(_concat(col[c]) for c in SLOT_LISTS))
+    return interface_health(col, slots)
 
 
-def _auroc(scores, labels) -> float:
-    """Matched against unmatched slots, by their objectness (torchmetrics' binary AUROC)."""
-    import torch
-    from torchmetrics.functional.classification import binary_auroc
-
-    s = [np.asarray(v, dtype=np.float32) for v in scores if v is not None]
-    y = [np.asarray(v, dtype=bool) for v in labels if v is not None]
-    if not s:
-        return float("nan")
-    s, y = np.concatenate(s), np.concatenate(y)
-    if y.all() or not y.any():
-        return float("nan")
-    return float(binary_auroc(torch.from_numpy(s), torch.from_numpy(y.astype(np.int64))))
+def _concat(lists: np.ndarray) -> np.ndarray:
+    """One record column of per-sample lists as one array (samples without values skipped)."""
+    return np.concatenate([np.asarray(v) for v in lists if v is not None] or [np.zeros(0)])
 
 
-def diagnostics_table(a: Aligned) -> dict[str, dict[str, float]]:
-    out = {}
+def diagnostics_runs(a: Aligned) -> list[dict]:
+    """Each student run's actor-interface health: the values of its ``….diagnostics.json``."""
+    out = []
     for c in a.order:
         cols = a.sets[(c, a.seeds[c][0])].columns
         if "sel_relevant" not in cols or np.all(np.isnan(cols["sel_relevant"].astype(float))):
             continue
-        per = [interface_health(a.sets[(c, s)]) for s in a.seeds[c]]
-        out[c] = {k: float(np.nanmean([p[k] for p in per])) for k in per[0]}
+        out += [{"config": c, "seed": s, **record_health(a.sets[(c, s)])} for s in a.seeds[c]]
     return out
+
+
+def diagnostics_table(runs: list[dict]) -> dict[str, dict[str, float]]:
+    """Each student row's health, the mean over its runs (seeds)."""
+    per_config: dict[str, list[dict]] = {}
+    for run in runs:
+        values = {k: v for k, v in run.items() if k not in ("config", "seed")}
+        per_config.setdefault(run["config"], []).append(values)
+    return {
+        c: {k: float(np.nanmean([p[k] for p in per])) for k in per[0]}
+        for c, per in per_config.items()
+    }
 
 
 def headroom(main: list[dict]) -> dict:
@@ -618,7 +593,8 @@ def analyze(directory: Path | str, split: str = "test", seeds: list[int] | None 
     a = align(directory, split, seeds)
     pdm = {k: aligned_scores(rs.path, rs.sample_id.to_pylist()) for k, rs in a.sets.items()}
     main = main_table(a)
-    diagnostics = diagnostics_table(a)
+    runs = diagnostics_runs(a)
+    diagnostics = diagnostics_table(runs)
     head = headroom(main)
     g = a.sets[(BASELINE, a.seeds[BASELINE][0])].columns
     hit = float(g["n_sidecar_selected_relevant"].sum())
@@ -631,12 +607,12 @@ def analyze(directory: Path | str, split: str = "test", seeds: list[int] | None 
     return {
         "main": main,
         "route_paired": [
-            paired(a.sets, c, BASELINE, a.seeds[BASELINE], a.route_idx, a.n_routes)
+            paired(a.sets, c, BASELINE, a.seeds[BASELINE], a.route_idx, a.route_names)
             for c in a.order
             if c != BASELINE
         ],
         "route_paired_vs_control": [
-            paired(a.sets, c, ctrl, a.seeds[ctrl], a.route_idx, a.n_routes)
+            paired(a.sets, c, ctrl, a.seeds[ctrl], a.route_idx, a.route_names)
             for c, ctrl in controls_of(a)
         ],
         "slices": slices_table(a),
@@ -668,6 +644,7 @@ def closed_loop_results(a: Aligned, ladder: Path, pdm: dict) -> dict:
     ladder folder (whole routes, and the scenario suite when it was driven)."""
     folder = ladder / DRIVES
     if not folder.is_dir() or not any(folder.glob("*.parquet")):
+        "actor_diagnostics_runs": runs,
         return {}
     drives = load_drives(folder)
     scenarios = ladder / SCENARIO_DRIVES

@@ -26,7 +26,6 @@ from reports.analysis import (
     PRIMARY,
     converged_label,
     load_records,
-    route_means,
 )
 from reports.closed_loop import INFRACTION_KINDS, load_drives
 from reports.figures import (
@@ -61,22 +60,13 @@ def _names(configs) -> dict[str, str]:
     return {c: ALL[c].name if c in ALL else c for c in configs}
 
 
-def _route_deltas(sets, results) -> dict[str, np.ndarray]:
-    ref = sets[(BASELINE, results["main"][0]["seeds"][0])]
-    import pyarrow.compute as pc
-
-    enc = pc.dictionary_encode(ref.route_id)
-    idx = enc.indices.to_numpy(zero_copy_only=False).astype(np.int64)
-    n = len(enc.dictionary)
-    seeds = {r["config"]: r["seeds"] for r in results["main"]}
+def _route_deltas(results) -> dict[str, np.ndarray]:
+    """The shown rows' per-route ΔFDE against the baseline, as the analysis computed it."""
+    rows = {r["config"]: r for r in results["route_paired"]}
     out = {}
     for c in (PRIMARY, CONTROL, "ru_sidecar_teacher", "oracle_selected"):
-        if c in seeds and c != BASELINE:
-            d = [
-                route_means(sets[(BASELINE, s)].fde, idx, n) - route_means(sets[(c, s)].fde, idx, n)
-                for s in seeds[BASELINE]
-            ]
-            out[c] = np.mean(d, axis=0)
+        if c in rows:
+            out[c] = np.array(list(rows[c]["route_delta"].values()), dtype=float)
     return out
 
 
@@ -197,7 +187,7 @@ def build_report(
     with atomic_directory(out / name) as tmp:
         (tmp / "figures").mkdir()
         horizon_figure(results["horizon_l2"], names, tmp / "figures" / "horizon_l2.png")
-        route_delta_figure(_route_deltas(sets, results), names, tmp / "figures" / "route_delta.png")
+        route_delta_figure(_route_deltas(results), names, tmp / "figures" / "route_delta.png")
         items = _gallery(sets, gallery_config, tmp, gallery)
         media = _closed_loop_media(results, records_dir.parent / DRIVES, tmp, names)
         html = (

@@ -169,9 +169,8 @@ def test_slices_horizons_diagnostics_generator(records, tmp_path):
         "plain_wp"
     ][2] == pytest.approx(1.25)
     d = res["actor_diagnostics"]["ru_sidecar"]
-    assert d["recall@3"] == pytest.approx((2 / 3 + 1.0) / 2) and d["precision@5"] == pytest.approx(
-        0.5
-    )
+    assert d["recall@3_matched"] == pytest.approx((2 / 3 + 1.0) / 2)
+    assert d["precision@5_matched"] == pytest.approx(0.5)
     assert d["dyn_ade"] == pytest.approx(1.0) and d["dyn_fde"] == pytest.approx((2.0 + 1.0) / 2)
     assert "plain_wp" not in res["actor_diagnostics"]
     assert res["generator"] == {

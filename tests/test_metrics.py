@@ -1,4 +1,5 @@
-"""torchmetrics metrics on hand-made tensors, accumulation, and a two-process DDP run."""
+"""torchmetrics metrics and the actor-interface values (Recall@K, Dyn-FDE) on hand-made
+tensors, accumulation, and a two-process DDP run."""
 
 from __future__ import annotations
 
@@ -6,20 +7,20 @@ import math
 import os
 import socket
 
+import numpy as np
 import pytest
 import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
 
+from lit_modules.diagnostics import interface_health
 from lit_modules.metrics import (
     ADE,
     FDE,
-    DynADE,
-    DynFDE,
     HorizonL2,
-    PrecisionAtK,
-    RecallAtK,
+    dynamics_errors,
     horizon_names,
+    selector_counts,
 )
 
 
@@ -83,21 +84,29 @@ def test_accumulation_over_batches_equals_one_batch():
         assert torch.allclose(whole.compute(), parts.compute(), equal_nan=True)
 
 
+_NONE = np.zeros(1)  # a column the hand case does not need
+
+
+def _selector_columns(scores, matched, relevant, ks) -> dict[str, np.ndarray]:
+    cols = {}
+    for k in ks:
+        hits, top, rel = selector_counts(scores, matched, relevant, k)
+        cols[f"sel_hits@{k}"], cols[f"sel_top@{k}"] = hits.numpy(), top.numpy()
+        cols["sel_relevant"] = rel.numpy()
+    return cols | dict.fromkeys(("dyn_ade_sum", "dyn_ade_n", "dyn_fde_sum", "dyn_fde_n"), _NONE)
+
+
 def test_selector_recall_precision_by_hand():
     # 4 slots; slot 0->actor 2, slot 1 unmatched, slot 2->actor 0, slot 3->actor 1.
     matched = torch.tensor([[2, -1, 0, 1]])
     scores = torch.tensor([[0.1, 9.0, 0.5, 0.3]])
     relevant = torch.tensor([[True, False, True]])  # actors 0 and 2
-    r1, p1 = RecallAtK(1), PrecisionAtK(1)
-    r2, p2 = RecallAtK(2), PrecisionAtK(2)
-    for m in (r1, p1, r2, p2):
-        m.update(scores, matched, relevant)
+    v = interface_health(_selector_columns(scores, matched, relevant, (1, 2, 3)), ks=(1, 2, 3))
     # Ranking of matched slots: 2 (0.5, relevant), 3 (0.3, not), 0 (0.1, relevant).
-    assert r1.compute().item() == pytest.approx(0.5) and p1.compute().item() == pytest.approx(1.0)
-    assert r2.compute().item() == pytest.approx(0.5) and p2.compute().item() == pytest.approx(0.5)
-    r3 = RecallAtK(3)
-    r3.update(scores, matched, relevant)
-    assert r3.compute().item() == pytest.approx(1.0)
+    assert v["recall@1_matched"] == pytest.approx(0.5) and v["precision@1_matched"] == 1.0
+    assert v["recall@2_matched"] == pytest.approx(0.5)
+    assert v["precision@2_matched"] == pytest.approx(0.5)
+    assert v["recall@3_matched"] == pytest.approx(1.0)
 
 
 def test_dyn_ade_fde_by_hand():
@@ -107,11 +116,13 @@ def test_dyn_ade_fde_by_hand():
     actor_future = torch.zeros(1, 2, 3, 6)
     actor_future[0, 1, :, 0] = torch.tensor([3.0, 6.0, 9.0])
     mask = torch.tensor([[[True, True, True], [True, False, True]]])
-    ade, fde = DynADE(), DynFDE()
-    ade.update(futures, selected, matched, actor_future, mask)
-    fde.update(futures, selected, matched, actor_future, mask)
-    assert ade.compute().item() == pytest.approx((3.0 + 9.0) / 2)
-    assert fde.compute().item() == pytest.approx(9.0)
+    errors = dynamics_errors(futures, selected, matched, actor_future, mask)
+    names = ("dyn_ade_sum", "dyn_ade_n", "dyn_fde_sum", "dyn_fde_n")
+    cols = {n: e.numpy() for n, e in zip(names, errors, strict=True)}
+    cols |= {"sel_relevant": _NONE, "sel_hits@5": _NONE, "sel_top@5": _NONE}
+    v = interface_health(cols, ks=(5,))
+    assert v["dyn_ade"] == pytest.approx((3.0 + 9.0) / 2)
+    assert v["dyn_fde"] == pytest.approx(9.0)
 
 
 def _free_port() -> int:

@@ -366,6 +366,25 @@ def test_teacher_terms_by_hand():
     assert float(terms["total"]) == pytest.approx(0.05 * (0.0625 + 1.25) / 2 + 0.05 * 1.25)
 
 
+def test_teacher_alignment_loss_by_hand():
+    """Every teacher term on two samples of two steps, and only the terms whose λ is on."""
+    from lit_modules.config import LossWeights
+    from lit_modules.losses import teacher_alignment_loss
+
+    wp = torch.zeros(2, 2, 2)
+    teacher = torch.tensor([[[0.5, 0.0], [3.0, 0.0]], [[0.0, 0.0], [0.0, -2.0]]])
+    # SmoothL1 per step, averaged over x and y: sample 0 0.125 / 2 and 2.5 / 2, sample 1
+    # 0 and 1.5 / 2.
+    terms = teacher_alignment_loss(wp, teacher, LossWeights(wpd=0.05, final=0.05, fwdT=0.1))
+    assert set(terms) == {"wpd", "final", "fwdT"}
+    assert float(terms["wpd"]) == pytest.approx((0.0625 + 1.25 + 0.0 + 0.75) / 4)
+    assert float(terms["final"]) == pytest.approx((1.25 + 0.75) / 2)
+    # Horizon weights t / mean(t) for T = 2: 2/3 and 4/3.
+    fwd_t = (0.0625 * 2 / 3 + 1.25 * 4 / 3 + 0.0 + 0.75 * 4 / 3) / 4
+    assert float(terms["fwdT"]) == pytest.approx(fwd_t)
+    assert set(teacher_alignment_loss(wp, teacher, LossWeights(final=0.05))) == {"final"}
+
+
 def test_scaled_sidecar_terms_are_in_head_units():
     from lit_modules.losses import attribute_loss, dynamics_loss
 
