@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pyarrow as pa
@@ -301,3 +302,24 @@ def test_progress_and_inertia_by_hand(tmp_path):
     assert row["gap_m"] == pytest.approx(7.1 / 3 - 3.0)
     assert row["inertia"] == 1.0 and row["inertia_samples"] == 1
     assert row["false_start"] == 1.0 and row["false_start_samples"] == 1
+
+
+def _nan_as_null(values: dict) -> dict:
+    """The values as ``results.json`` writes them: NaN becomes null."""
+    return {k: None if isinstance(v, float) and math.isnan(v) else v for k, v in values.items()}
+
+
+def test_each_runs_diagnostics_json_is_its_entry_in_results_json(ladder):
+    """The health evaluation writes beside a run's records is, value for value, the one the
+    analysis computes from those records: one function computes both."""
+    _, out, rc = ladder
+    assert rc == 0
+    results = json.loads((out / "results.json").read_text())
+    runs = {(r["config"], r["seed"]): r for r in results["actor_diagnostics_runs"]}
+    files = sorted((out / "records").glob("*.diagnostics.json"))
+    assert files and len(files) == len(runs)
+    for path in files:
+        diag = json.loads(path.read_text())
+        assert diag.pop("split") == results["meta"]["split"]
+        assert _nan_as_null(diag) == runs[(diag["config"], diag["seed"])], path.name
+        assert diag["recall@5_own"] is not None and "recall@3_matched" in diag
