@@ -1,4 +1,6 @@
-"""Shared fixtures: a hermetic town cache and one ``tiny`` dataset per test session."""
+"""Shared fixtures (a hermetic town cache, one ``tiny`` dataset per test session, the small
+ladder) and the test tiers: every test is marked ``unit``, ``integration`` or ``system``
+from what it needs (tests/README.md)."""
 
 from __future__ import annotations
 
@@ -6,6 +8,40 @@ import os
 from pathlib import Path
 
 import pytest
+
+# What puts a test in a tier: the whole small ladder, a cluster, several processes or a
+# browser (system); a generated or hand-made dataset, a simulated town or route
+# (integration); nothing of the kind (unit).
+SYSTEM_FILES = {"test_ddp.py", "test_ray.py", "test_faults.py"}
+SYSTEM_FIXTURES = {"ladder", "local_ray"}
+INTEGRATION_FIXTURES = {
+    "tiny_dataset",
+    "tiny_route",
+    "tiny_route_path",
+    "dense_tiny",
+    "dataset",
+    "scored_route",
+    "grid_town",
+    "empty_town",
+    "grid_net",
+    "records",
+    "pretrained",
+    "small_disk",
+}
+
+
+def tier(item) -> str:
+    names = set(getattr(item, "fixturenames", ()))
+    if item.path.name in SYSTEM_FILES or names & SYSTEM_FIXTURES:
+        return "system"
+    if names & INTEGRATION_FIXTURES:
+        return "integration"
+    return "unit"
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    for item in items:
+        item.add_marker(tier(item))
 
 
 @pytest.fixture(scope="session", autouse=True)
