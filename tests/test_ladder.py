@@ -76,6 +76,30 @@ def test_runs_go_seed_by_seed_with_the_teacher_rows_last_in_each_seed(tmp_path):
         assert gated == sorted(gated) and any(gated) and not all(gated)
 
 
+def test_statuses_carry_a_state_and_the_table_shows_their_text(tmp_path):
+    """Code reads a run's state; the table shows its text in 33-character seed columns; a
+    failed run's status survives the pickling a Ray task's error goes through, and so does
+    the ladder itself."""
+    import pickle
+
+    from lit_modules.ladder import RunFailed, RunState, RunStatus
+    from lit_modules.ladder.status import format_table
+
+    done = RunStatus(RunState.DONE, "done val 1.000 test 1.100")
+    status = {("plain_wp", 0): done, ("plain_wp", 1): RunStatus(RunState.PENDING)}
+    assert format_table(["plain_wp", "const_vel"], [0, 1], status).splitlines() == [
+        "config     " + "seed 0".ljust(33) + "seed 1".ljust(33),
+        "plain_wp   " + "done val 1.000 test 1.100".ljust(33) + "pending".ljust(33),
+        "const_vel  " + " " * 66,
+    ]
+    assert done.done and not RunStatus(RunState.FAILED, "done? no").done
+    failed = pickle.loads(pickle.dumps(RunFailed(RunStatus(RunState.FAILED, "failed (see x)"))))
+    assert failed.status == RunStatus(RunState.FAILED, "failed (see x)")
+    ladder = Ladder(["plain_wp"], [0], "cpu", tmp_path, tmp_path / "out", [])
+    copy = pickle.loads(pickle.dumps(ladder))
+    assert copy.order() == ladder.order() and not copy.stopping.is_set()
+
+
 def test_a_ladder_over_some_seeds_analyses_those_seeds(ladder, tmp_path):
     """A ladder run for seed 1 alone, in a folder that also holds seed 0, writes results
     over seed 1 (other seeds' records in the folder may be incomplete)."""

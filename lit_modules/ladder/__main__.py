@@ -1,0 +1,5 @@
+import sys
+
+from lit_modules.ladder.cli import main
+
+sys.exit(main())
