@@ -19,6 +19,7 @@ import torch
 from datamodules.errors import command
 from lit_modules.checkpoint import load_module, run_datamodule
 from lit_modules.config import ConfigError
+from lit_modules.presets import ALL, TEACHER_CONFIG
 
 
 @torch.no_grad()
@@ -26,9 +27,11 @@ def export(
     ckpt: Path, splits: list[str], out: Path, data_root: str | None = None, batch_size: int = 64
 ) -> int:
     module, entry = load_module(ckpt)
-    if module.cfg.interface != "sim_state":
+    teacher = ALL[TEACHER_CONFIG]  # the ladder's row whose role is the teacher
+    if module.cfg.interface != teacher.interface:
         raise ConfigError(
-            f"{ckpt} holds {module.cfg.config_id!r} ({module.cfg.interface}); the teacher is the sim_state configuration"
+            f"{ckpt} holds {module.cfg.config_id!r} ({module.cfg.interface}); the teacher is "
+            f"the {teacher.id} configuration"
         )
     dm = run_datamodule(entry.get("run_config"), root=data_root, eval_batch_size=batch_size)
     # The teacher covers every training sample: export with the training sample rule.

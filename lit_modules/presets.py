@@ -8,18 +8,42 @@ drift apart.
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
+from enum import StrEnum
 from pathlib import Path
 
 import yaml
 
 from datamodules.constants import N_SLOTS, K
 from datamodules.splits import PAPER_RATIO
+from lit_modules.config import LossWeights
 from lit_modules.interfaces import get_interface
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 RU = {"obj": 1.0, "attr": 0.5, "sel": 1.0, "dyn": 1.0}
 TEACHER = {"wpd": 0.05, "final": 0.05}
+
+
+class Role(StrEnum):
+    """What a row is in the paper's comparison.
+
+    ``student``: a camera-first row with the road-user sidecar supervision under test (the
+    RU-sidecar rows and their ablations). ``control``: a camera-first row without sidecar
+    losses that the students are read against (the plain baseline, the reweighted and
+    shuffled-teacher controls, the waypoint students). ``blind``: deployable without the
+    cameras (ego status, constant velocity): what the cameras add. ``teacher``: the
+    simulator-state model whose exported waypoints the teacher-aligned rows learn from.
+    ``privileged``: given the exact simulator state of the road users (non-deployable).
+    ``oracle``: given the sidecar's hindsight selection of the relevant actors
+    (non-deployable).
+    """
+
+    STUDENT = "student"
+    CONTROL = "control"
+    BLIND = "blind"
+    TEACHER = "teacher"
+    PRIVILEGED = "privileged"
+    ORACLE = "oracle"
 
 
 @dataclass(frozen=True)
@@ -30,6 +54,7 @@ class LadderRow:
         id: the config id (``configs/<preset>/<id>.yaml``, records, report rows).
         name: the row's name in the paper's table (``†``: non-deployable diagnostic).
         interface: the model interface (``lit_modules.models``).
+        role: what the row is in the comparison (:class:`Role`).
         lambdas: loss weights beyond λ_wp = 1.
         teacher: teacher targets: ``none``, ``valid`` or ``shuffled``.
         control: the row it is paired against in the route-paired comparison beyond the
@@ -41,6 +66,7 @@ class LadderRow:
     id: str
     name: str
     interface: str
+    role: Role
     lambdas: dict[str, float] = field(default_factory=dict)
     teacher: str = "none"
     control: str | None = None
@@ -52,22 +78,28 @@ class LadderRow:
 
 
 _ROWS = (
-    LadderRow("plain_wp", "Plain waypoint-only RGB", "plain"),
-    LadderRow("fwd_final", "Forward/final weighted RGB", "plain", {"fwd": 0.5}),
+    LadderRow("plain_wp", "Plain waypoint-only RGB", "plain", Role.CONTROL),
+    LadderRow("fwd_final", "Forward/final weighted RGB", "plain", Role.CONTROL, {"fwd": 0.5}),
     LadderRow(
         "shuffled_teacher",
         "Shuffled-teacher control",
         "student",
+        Role.CONTROL,
         {"fwd": 0.5, **TEACHER},
         "shuffled",
     ),
     LadderRow(
-        "wp_student", "Waypoint student, no teacher (matched ctrl.)", "student", {"fwd": 0.5}
+        "wp_student",
+        "Waypoint student, no teacher (matched ctrl.)",
+        "student",
+        Role.CONTROL,
+        {"fwd": 0.5},
     ),
     LadderRow(
         "wp_student_teacher",
         "Waypoint student, teacher-aligned",
         "student",
+        Role.CONTROL,
         {"fwd": 0.5, **TEACHER},
         "valid",
     ),
@@ -75,6 +107,7 @@ _ROWS = (
         "ru_sidecar",
         "RU-sidecar, no teacher",
         "student",
+        Role.STUDENT,
         {**RU, "fwd": 0.5},
         control="wp_student",
     ),
@@ -82,6 +115,7 @@ _ROWS = (
         "ru_no_dyn",
         "RU-sidecar, no actor-future loss",
         "student",
+        Role.STUDENT,
         {**RU, "dyn": 0.0, "fwd": 0.5},
         control="wp_student",
     ),
@@ -89,6 +123,7 @@ _ROWS = (
         "ru_no_sel",
         "RU-sidecar, no selector loss",
         "student",
+        Role.STUDENT,
         {**RU, "sel": 0.0, "fwd": 0.5},
         control="wp_student",
     ),
@@ -96,35 +131,51 @@ _ROWS = (
         "ru_sidecar_teacher",
         "RU-sidecar, teacher-aligned",
         "student",
+        Role.STUDENT,
         {**RU, "fwd": 0.5, **TEACHER},
         "valid",
         control="wp_student_teacher",
     ),
     LadderRow(
-        "oracle_selected", "Oracle sidecar-selected actor diagnostic†", "oracle", {"fwd": 0.5}
+        "oracle_selected",
+        "Oracle sidecar-selected actor diagnostic†",
+        "oracle",
+        Role.ORACLE,
+        {"fwd": 0.5},
     ),
     LadderRow(
-        "sim_state_dyn", "Simulator-state actor-dynamics diagnostic†", "sim_state_dyn", {"fwd": 0.5}
+        "sim_state_dyn",
+        "Simulator-state actor-dynamics diagnostic†",
+        "sim_state_dyn",
+        Role.PRIVILEGED,
+        {"fwd": 0.5},
     ),
     # Not rows of the paper's table but needed by, or reported with, it.
-    LadderRow("sim_state", "Simulator-state teacher†", "sim_state", {"fwd": 0.5}, in_paper=False),
+    LadderRow(
+        "sim_state",
+        "Simulator-state teacher†",
+        "sim_state",
+        Role.TEACHER,
+        {"fwd": 0.5},
+        in_paper=False,
+    ),
     LadderRow(
         "sim_state_ru",
         "Simulator-state, road users only†",
         "sim_state_ru",
+        Role.PRIVILEGED,
         {"fwd": 0.5},
         in_paper=False,
     ),
-    LadderRow("ego_status", "Ego-status only (blind)", "ego_status", in_paper=False),
-    LadderRow("const_vel", "Constant velocity", "const_vel", in_paper=False),
+    LadderRow("ego_status", "Ego-status only (blind)", "ego_status", Role.BLIND, in_paper=False),
+    LadderRow("const_vel", "Constant velocity", "const_vel", Role.BLIND, in_paper=False),
 )
 ALL: dict[str, LadderRow] = {r.id: r for r in _ROWS}
 BASELINE = "plain_wp"  # every relative reduction and route-paired Δ is against it
 PRIMARY = "ru_sidecar"  # the row of the paper's main claim
 CONTROL = ALL[PRIMARY].control  # its matched control
 LADDER = {k: r for k, r in ALL.items() if r.in_paper}
-EXTRA = {k: r for k, r in ALL.items() if not r.in_paper}
-TEACHER_CONFIG = "sim_state"
+TEACHER_CONFIG = next(k for k, r in ALL.items() if r.role is Role.TEACHER)
 TEACHER_FILE = "teacher.parquet"
 
 PRESETS = {
@@ -222,6 +273,10 @@ PRESETS = {
 }
 
 
+# The embedded dataset a preset's fit generates where its root holds none (``fit
+# --data.generate_preset``); the paper preset trains on LMDrive's data only.
+GENERATED_DATA: dict[str, str] = {"cpu": "quick"}
+
 # Named recipes: partial configs laid over a row's (``fit --config ROW --config RECIPE``,
 # ``ladder --recipe NAME``), the same for every row of the ladder.
 RECIPES: dict[str, dict[str, dict]] = {
@@ -253,19 +308,7 @@ def render(config_id: str, preset: str, seed: int = 0) -> dict:
     row = ALL[config_id]
     interface, lambdas, teacher = row.interface, row.lambdas, row.teacher
     p = PRESETS[preset]
-    losses = {
-        "wp": 1.0,
-        "obj": 0.0,
-        "attr": 0.0,
-        "sel": 0.0,
-        "dyn": 0.0,
-        "fwd": 0.0,
-        "wpd": 0.0,
-        "final": 0.0,
-        "fwdT": 0.0,
-        "sel_rank": 0.0,
-        "scaled": p["recipe"]["scaled_sidecar_losses"],
-    }
+    losses = {**asdict(LossWeights()), "scaled": p["recipe"]["scaled_sidecar_losses"]}
     losses.update(lambdas)
     if not get_interface(interface).trainable:
         losses["wp"] = 0.0  # nothing to train
@@ -274,7 +317,7 @@ def render(config_id: str, preset: str, seed: int = 0) -> dict:
         "labels_dir": None,
         "build_labels": True,
         "label_workers": 2,
-        "generate_preset": "quick" if preset == "cpu" else None,
+        "generate_preset": GENERATED_DATA.get(preset),
         "split_mode": "route",
         "split_ratio": [round(r, 6) for r in PAPER_RATIO],
         "split_seed": 0,

@@ -556,13 +556,29 @@ def diagnostics_table(runs: list[dict]) -> dict[str, dict[str, float]]:
 
 def headroom(main: list[dict]) -> dict:
     """How much the cameras add to a blind model, and how much exact state adds to the
-    cameras (fractions of FDE; the benchmark's gates)."""
+    cameras (fractions of FDE; the benchmark's gates). Each row compared with the baseline
+    is the one row of its role: the trained blind model, the teacher (the whole scene
+    state), the privileged row given the road users' present state only, the oracle."""
+    from lit_modules.interfaces import get_interface
+    from lit_modules.presets import Role
+
     fde = {r["config"]: r["fde_mean"] for r in main}
+
+    def of(role: Role, admits=lambda interface: True) -> float | None:
+        """FDE of the one row of ``role`` whose interface ``admits`` (None: not run)."""
+        (cid,) = (
+            c for c, r in ALL.items() if r.role is role and admits(get_interface(r.interface))
+        )
+        return fde.get(cid)
+
+    base = fde.get(BASELINE)
     out = {
-        "vision_headroom": _reduction(fde.get("ego_status"), fde.get(BASELINE)),
-        "privileged_headroom": _reduction(fde.get(BASELINE), fde.get("sim_state")),
-        "privileged_headroom_road_users": _reduction(fde.get(BASELINE), fde.get("sim_state_ru")),
-        "oracle_headroom": _reduction(fde.get(BASELINE), fde.get("oracle_selected")),
+        "vision_headroom": _reduction(of(Role.BLIND, lambda i: i.trainable), base),
+        "privileged_headroom": _reduction(base, of(Role.TEACHER)),
+        "privileged_headroom_road_users": _reduction(
+            base, of(Role.PRIVILEGED, lambda i: "actor_future" not in i.privileged_keys)
+        ),
+        "oracle_headroom": _reduction(base, of(Role.ORACLE)),
     }
     return {k: v for k, v in out.items() if v is not None}
 

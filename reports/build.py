@@ -19,7 +19,7 @@ from jinja2 import Environment, FileSystemLoader, select_autoescape
 from datamodules.files import atomic_directory, atomic_write_text
 from lit_modules.drive import RESULTS as DRIVES
 from lit_modules.interfaces import get_interface
-from lit_modules.presets import ALL
+from lit_modules.presets import ALL, Role
 from reports.analysis import (
     BASELINE,
     CONTROL,
@@ -64,7 +64,8 @@ def _route_deltas(results) -> dict[str, np.ndarray]:
     """The shown rows' per-route ΔFDE against the baseline, as the analysis computed it."""
     rows = {r["config"]: r for r in results["route_paired"]}
     out = {}
-    for c in (PRIMARY, CONTROL, "ru_sidecar_teacher", "oracle_selected"):
+    oracles = [k for k, r in ALL.items() if r.role is Role.ORACLE]
+    for c in (PRIMARY, CONTROL, "ru_sidecar_teacher", *oracles):
         if c in rows:
             out[c] = np.array(list(rows[c]["route_delta"].values()), dtype=float)
     return out

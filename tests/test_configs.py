@@ -54,6 +54,25 @@ def test_ladder_rows_follow_design_table():
     )
 
 
+def test_each_row_has_the_role_its_definition_implies():
+    """Students and controls are camera rows told apart by the sidecar losses, blind rows
+    are deployable without the cameras, the rest are non-deployable; one row teaches."""
+    from lit_modules.interfaces import SIDECAR_TERMS, get_interface
+    from lit_modules.presets import TEACHER_CONFIG, Role
+
+    for row in ALL.values():
+        interface = get_interface(row.interface)
+        if row.role in (Role.STUDENT, Role.CONTROL):
+            assert interface.deployable and interface.looks_at_cameras, row.id
+            sidecar = any(row.lambdas.get(t, 0.0) > 0 for t in SIDECAR_TERMS)
+            assert sidecar == (row.role is Role.STUDENT), row.id
+        elif row.role is Role.BLIND:
+            assert interface.deployable and not interface.looks_at_cameras, row.id
+        else:
+            assert not interface.deployable, row.id
+    assert [c for c, r in ALL.items() if r.role is Role.TEACHER] == [TEACHER_CONFIG]
+
+
 @pytest.mark.parametrize(
     ("config_id", "preset"),
     [
