@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from lit_modules.drive.infractions import DISTANCE_EVENTS, ENDINGS, PENALTY
+from lit_modules.drive.infractions import DISTANCE_EVENTS, PENALTY, Ending
 from lit_modules.presets import ALL
 
 DRIVER = re.compile(r"^(?P<config>.+)_seed(?P<seed>\d+)$")
@@ -138,15 +138,17 @@ def closed_loop_table(drives: dict) -> list[dict]:
                 "route_completion": rc,
                 "route_completion_std": rc_std,
                 "completed": float(
-                    np.mean([r["ending"] == "completed" for run in runs for r in run.values()])
+                    np.mean([r["ending"] == Ending.COMPLETED for run in runs for r in run.values()])
                 ),
                 # Completed with no infraction of any kind (Bench2Drive's success).
                 "success": float(
                     np.mean([bool(r.get("success")) for run in runs for r in run.values()])
                 ),
                 "endings": {
-                    e: float(np.mean([r["ending"] == e for run in runs for r in run.values()]))
-                    for e in ENDINGS
+                    e.value: float(
+                        np.mean([r["ending"] == e for run in runs for r in run.values()])
+                    )
+                    for e in Ending
                 },
                 "outside_lanes_pct": float(
                     np.mean([r.get("outside_lanes_pct", 0.0) for run in runs for r in run.values()])

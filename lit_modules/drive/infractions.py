@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from enum import StrEnum
 
 import numpy as np
 
@@ -31,7 +32,17 @@ PENALTY = {
 }
 # Events that cost no coefficient of their own: their metres cost ``1 - p / 100``.
 DISTANCE_EVENTS = ("outside_lanes", "wrong_way")
-ENDINGS = ("completed", "blocked", "route_deviation", "timeout")
+
+
+class Ending(StrEnum):
+    """How a route ended; the value is what the closed-loop records hold."""
+
+    COMPLETED = "completed"
+    BLOCKED = "blocked"
+    ROUTE_DEVIATION = "route_deviation"
+    TIMEOUT = "timeout"
+
+
 BLOCKED_S = 60.0  # Bench2Drive (the leaderboard: 180 s)
 BLOCKED_MPS = 0.1  # slower than this is standing still (ActorBlockedTest)
 ROUTE_DEVIATION_M = 30.0
