@@ -15,6 +15,7 @@ import asyncio
 import hmac
 import json
 import os
+from importlib import metadata
 from pathlib import Path
 from urllib.parse import urlsplit
 
@@ -187,7 +188,7 @@ def create_app(
         title="RU-sidecar",
         description="Camera-first waypoint prediction: POST /predict with multi-view RGB, ego "
         "state, command and target point; POST /compare for several models at once.",
-        version="0.2.0",
+        version=metadata.version("ru-sidecar"),  # the distribution's, from pyproject.toml
         docs_url=None,
         redoc_url=None,
     )
