@@ -644,6 +644,7 @@ def analyze(directory: Path | str, split: str = "test", seeds: list[int] | None 
             for c in a.order
         },
         "actor_diagnostics": diagnostics,
+        "actor_diagnostics_runs": runs,
         "progress": progress_table(a.sets, a.order, a.seeds),
         "pdm": pdm_table(pdm, a.order, a.seeds),
         "headroom": head,
@@ -660,7 +661,6 @@ def closed_loop_results(a: Aligned, ladder: Path, pdm: dict) -> dict:
     ladder folder (whole routes, and the scenario suite when it was driven)."""
     folder = ladder / DRIVES
     if not folder.is_dir() or not any(folder.glob("*.parquet")):
-        "actor_diagnostics_runs": runs,
         return {}
     drives = load_drives(folder)
     scenarios = ladder / SCENARIO_DRIVES
