@@ -30,13 +30,29 @@ INTEGRATION_FIXTURES = {
 }
 
 
+# Tests that need no fixture of that kind but start processes, SUMO, a GL context or a
+# training loop of their own.
+SYSTEM_TESTS = {
+    "test_two_process_ddp_equals_one_process",
+    "test_a_second_command_on_a_dataset_waits_for_the_first_and_names_it",
+}
+INTEGRATION_FILES = {
+    "test_sim_errors.py",
+    "test_drive.py",
+    "test_published_results.py",
+    "test_inspect_and_labels_cli.py",
+}
+INTEGRATION_TESTS = {"test_a_few_steps_drive_the_waypoint_loss_down"}
+
+
 def tier(item) -> str:
     names = set(getattr(item, "fixturenames", ()))
-    if item.path.name in SYSTEM_FILES or names & SYSTEM_FIXTURES:
+    test = item.name.split("[")[0]
+    if item.path.name in SYSTEM_FILES or names & SYSTEM_FIXTURES or test in SYSTEM_TESTS:
         return "system"
-    if names & INTEGRATION_FIXTURES:
+    if names & INTEGRATION_FIXTURES or item.path.name in INTEGRATION_FILES:
         return "integration"
-    return "unit"
+    return "integration" if test in INTEGRATION_TESTS else "unit"
 
 
 def pytest_collection_modifyitems(config, items) -> None:
