@@ -264,3 +264,35 @@ def test_record_errors_recompute_by_hand_and_match_the_metrics(ladder):
     assert float(fde.compute()) == pytest.approx(float(np.mean(t["fde"])), rel=1e-5)
     assert float(ade.compute()) == pytest.approx(float(np.mean(t["ade"])), rel=1e-5)
     np.testing.assert_allclose(horizon.compute().numpy(), l2.mean(0), rtol=1e-5)
+
+
+def test_between_two_tables_each_training_fit_says_how_far_it_is(tmp_path):
+    """The ladder's progress lines: each training (or resuming) run's newest ``fit:`` line
+    from its log, nothing for runs not training or without a line yet; and a pool wait
+    that times out instead of blocking until a run ends."""
+    import threading
+
+    from lit_modules.ladder.schedule import _Threads
+    from lit_modules.ladder.status import RunState, RunStatus, progress_lines
+
+    logs = {
+        ("plain_wp", 0): "resuming from x\nfit: 10/100 steps (10 %), 1.00 steps/s, ETA 0:01:30\n"
+    }
+    logs[("plain_wp", 0)] += "fit: 20/100 steps (20 %), 1.00 steps/s, ETA 0:01:20, loss=0.5\n"
+    logs[("ru_sidecar", 0)] = "frozen features: ...\n"  # no progress line yet
+    logs[("wp_student", 1)] = "fit: 100/100 steps (100 %)\n"
+    for (cid, seed), text in logs.items():
+        (tmp_path / f"{cid}{seed}.log").write_text(text)
+    status = {
+        ("plain_wp", 0): RunStatus(RunState.RESUMING),
+        ("ru_sidecar", 0): RunStatus(RunState.TRAINING),
+        ("wp_student", 1): RunStatus(RunState.EVALUATING),  # its fit is over
+        ("const_vel", 0): RunStatus(RunState.TRAINING),  # no log at all
+    }
+    lines = progress_lines(status, lambda c, s: tmp_path / f"{c}{s}.log")
+    assert lines == ["plain_wp seed 0: 20/100 steps (20 %), 1.00 steps/s, ETA 0:01:20, loss=0.5"]
+    pool, gate = _Threads(1), threading.Event()
+    handle = pool.submit(gate.wait)
+    assert pool.wait_one([handle], timeout=0.05) is None
+    gate.set()
+    assert pool.wait_one([handle], timeout=5) is handle

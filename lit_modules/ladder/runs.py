@@ -18,7 +18,7 @@ from datamodules.files import atomic_write_text
 from lit_modules.convergence import run_convergence
 from lit_modules.interfaces import get_interface
 from lit_modules.ladder.plan import DONE, Plan
-from lit_modules.ladder.status import RunState, RunStatus, print_table
+from lit_modules.ladder.status import RunState, RunStatus, print_table, progress_lines
 from lit_modules.presets import ALL, TEACHER_CONFIG
 from lit_modules.records import append_missing_ledger_lines, records_name
 
@@ -93,6 +93,12 @@ class Runs(Plan):
 
     def print_table(self) -> None:
         print_table(self.configs, self.seeds, self.status)
+
+    def print_progress(self) -> None:
+        """Each training run's newest progress line (from its ``fit.log``)."""
+        lines = progress_lines(self.status, lambda c, s: self.run_dir(c, s) / "fit.log")
+        if lines:
+            print("\n".join(lines), flush=True)
 
     def _fit(self, cid: str, seed: int) -> dict | None:
         run = self.run_dir(cid, seed)

@@ -7,6 +7,7 @@ import sys
 from concurrent import futures
 from concurrent.futures import ThreadPoolExecutor
 
+from datamodules.progress import every_s
 from lit_modules.ladder.plan import Resources, needs_teacher
 from lit_modules.ladder.runs import Runs
 from lit_modules.ladder.status import RunFailed, RunState, RunStatus
@@ -35,7 +36,9 @@ class _Pool:
     capacity: int
 
     def submit(self, fn, *args): ...
-    def wait_one(self, handles: list): ...
+    def wait_one(self, handles: list, timeout: float | None = None):
+        """The first handle to finish, or ``None`` when none does within ``timeout``."""
+
     def result(self, handle) -> RunStatus: ...
     def cancel(self) -> None:
         """Stop the submitted runs that this process cannot signal itself."""
@@ -51,8 +54,9 @@ class _Threads(_Pool):
     def submit(self, fn, *args):
         return self.executor.submit(fn, *args)
 
-    def wait_one(self, handles: list):
-        return next(iter(futures.wait(handles, return_when=futures.FIRST_COMPLETED).done))
+    def wait_one(self, handles: list, timeout: float | None = None):
+        done = futures.wait(handles, timeout, return_when=futures.FIRST_COMPLETED).done
+        return next(iter(done), None)
 
     def result(self, handle) -> RunStatus:
         return handle.result()
@@ -79,8 +83,9 @@ class _RayTasks(_Pool):
         self.submitted.append(handle)
         return handle
 
-    def wait_one(self, handles: list):
-        return self.ray.wait(handles, num_returns=1)[0][0]
+    def wait_one(self, handles: list, timeout: float | None = None):
+        done = self.ray.wait(handles, num_returns=1, timeout=timeout)[0]
+        return done[0] if done else None
 
     def cancel(self) -> None:
         for handle in self.submitted:
@@ -103,7 +108,8 @@ def schedule(ladder: Runs, pool: _Pool) -> None:
     """Train the teacher first; keep ``pool.capacity`` runs going, each time starting the
     first run in :meth:`~lit_modules.ladder.plan.Plan.order` that can start (those needing
     the teacher's export once it exists, the teacher's own row once it is trained); record
-    each status as it ends."""
+    each status as it ends, and between two ends each training fit's progress line at the
+    progress cadence (``RU_SIDECAR_PROGRESS_S``)."""
     ladder._pool = pool
     teacher_key = (TEACHER_CONFIG, ladder.seeds[0])
     queue = ladder.order()
@@ -127,7 +133,10 @@ def schedule(ladder: Runs, pool: _Pool) -> None:
     fill()
     ladder.print_table()
     while pending:
-        handle = pool.wait_one(list(pending))
+        handle = pool.wait_one(list(pending), timeout=max(every_s(), 1.0))
+        if handle is None:  # nothing ended: say how far the running fits are
+            ladder.print_progress()
+            continue
         key = pending.pop(handle)
         try:
             ladder.status[key] = pool.result(handle)

@@ -1,11 +1,13 @@
-"""Each run's state, and the status table the ladder prints as the runs go."""
+"""Each run's state, the status table the ladder prints as the runs go, and the progress
+lines of the fits training between two tables."""
 
 from __future__ import annotations
 
 import threading
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
+from pathlib import Path
 
 _PRINT = threading.Lock()  # runs on several threads print whole tables, never interleaved
 CONFIG_PAD = 2  # spaces after the longest config id
@@ -77,3 +79,30 @@ def print_table(
 ) -> None:
     with _PRINT:
         print(format_table(configs, seeds, status), flush=True)
+
+
+FIT_PROGRESS = "fit: "  # how a fit's progress lines begin (lit_modules.callbacks.ProgressLog)
+
+
+def last_progress(log: Path) -> str | None:
+    """The newest progress line of a fit's log, or ``None`` (no log, no line yet)."""
+    try:
+        with log.open("rb") as f:
+            f.seek(max(0, f.seek(0, 2) - 16384))  # the log's tail: the newest lines
+            tail = f.read().decode(errors="replace").splitlines()
+    except FileNotFoundError:
+        return None
+    return next((line for line in reversed(tail) if line.startswith(FIT_PROGRESS)), None)
+
+
+def progress_lines(
+    status: Mapping[tuple[str, int], RunStatus], log_of: Callable[[str, int], Path]
+) -> list[str]:
+    """``<config> seed <s>: <its fit's newest progress line>`` for every run training now."""
+    training = (RunState.TRAINING, RunState.RESUMING)
+    lines = []
+    for (cid, seed), st in sorted(status.items()):
+        line = last_progress(log_of(cid, seed)) if st.state in training else None
+        if line is not None:
+            lines.append(f"{cid} seed {seed}: {line.removeprefix(FIT_PROGRESS)}")
+    return lines
