@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from datamodules.constants import CYCLIST, PEDESTRIAN
+from datamodules.constants import CYCLIST, NEAR_M, PEDESTRIAN
 from datamodules.errors import command
 from datamodules.files import atomic_write_text
 from lit_modules.checkpoint import load_module, run_datamodule
@@ -34,7 +34,7 @@ from lit_modules.config import ConfigError
 
 # 512 features on a few thousand samples: the grid reaches strong ridges too.
 RIDGES = (1e-2, 1e-1, 1.0, 10.0, 100.0, 1e3, 1e4, 1e5)
-LEAD_RANGE_M, LEAD_HALF_WIDTH_M, NEAR_M = 30.0, 1.75, 20.0
+LEAD_RANGE_M, LEAD_HALF_WIDTH_M = 30.0, 1.75
 REGRESSION = ("actors_20m", "nearest_x", "nearest_y")
 DETECTION = ("lead_present", "vru_20m")
 

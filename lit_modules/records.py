@@ -29,7 +29,6 @@ STUDENT_COLUMNS = (
     *SLOT_LISTS,
     *SLOT_SPREADS,
 )
-NEAR_ACTORS_M = 20.0
 # The records folder's append-only ledger: one JSON line per records file written. Each
 # records file carries its own line in its metadata, so the two always end up together.
 EVALUATION_LOG = "evaluations.jsonl"
