@@ -10,15 +10,11 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields
 
 from datamodules.constants import N_SLOTS, T_A, H, K, T
-from datamodules.errors import UserError
+from lit_modules.errors import ConfigError
 from lit_modules.interfaces import TEACHER_TERMS, Interface, get_interface
 
 # Fields of LossWeights that modify terms rather than weigh one.
 MODIFIERS = ("sel_rank", "scaled")
-
-
-class ConfigError(UserError, ValueError):
-    """A configuration that cannot be built; the message names the setting and the fix."""
 
 
 @dataclass(frozen=True)

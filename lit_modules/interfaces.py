@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from lit_modules.errors import ConfigError
+
 WAYPOINT_TERMS = frozenset({"wp", "fwd"})
 # The paper's L_dist also names a latent term (λ_lat = 0 in every row); the teacher
 # export carries waypoints only, so the project has no latent term.
@@ -87,8 +89,6 @@ INTERFACES: dict[str, Interface] = {
 
 
 def get_interface(name: str) -> Interface:
-    from lit_modules.config import ConfigError
-
     if name not in INTERFACES:
         raise ConfigError(f"unknown interface {name!r}; choose one of {', '.join(INTERFACES)}")
     return INTERFACES[name]
