@@ -92,8 +92,8 @@ class LadderCLI(LightningCLI):
             trainer["precision"] = "32-true"
 
     def instantiate_trainer(self, **kwargs):
-        cfg = dict(self._get(self.config_init, "trainer", default={}))
-        run: RunOptions = self._get(self.config_init, "run")
+        cfg = dict(self.config_init.get("trainer") or {})
+        run: RunOptions = self.config_init["run"]
         root = Path(cfg.get("default_root_dir") or "runs/default")
         ckpt_dir = root / "checkpoints"
         callbacks = [
@@ -134,13 +134,13 @@ class LadderCLI(LightningCLI):
                 kwargs["logger"].experiment.metrics[:0] = _rows_before_resume(
                     root, self.resume_from
                 )
-        callbacks = [
-            self._get(self.config_init, c) for c in self._parser(self.subcommand).callback_keys
-        ] + callbacks
         plugins = cfg.get("plugins") or []
         plugins = list(plugins) if isinstance(plugins, list | tuple) else [plugins]
         kwargs["plugins"] = [*plugins, AtomicCheckpointIO()]
-        return self._instantiate_trainer({**cfg, **kwargs}, callbacks)
+        # The protocol's callbacks join those given with --trainer.callbacks (after them)
+        # through LightningCLI's trainer defaults.
+        self.trainer_defaults = {**self.trainer_defaults, "callbacks": callbacks}
+        return super().instantiate_trainer(**kwargs)
 
 
 def _readable_step(path: Path) -> int:
