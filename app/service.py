@@ -20,7 +20,7 @@ from pathlib import Path
 from urllib.parse import urlsplit
 
 import swagger_ui_bundle
-from fastapi import Depends, FastAPI, HTTPException, Query, Request
+from fastapi import APIRouter, Depends, FastAPI, HTTPException, Query, Request
 from fastapi import Path as PathParam
 from fastapi.concurrency import run_in_threadpool
 from fastapi.middleware.cors import CORSMiddleware
@@ -195,8 +195,9 @@ def create_app(
     app.state.models = models
     app.openapi = lambda: document(app, models)
     _docs(app)
-    _inference_routes(app, models)
-    _sample_routes(app, samples)
+    app.add_exception_handler(InputError, _input_error)
+    app.include_router(inference_router(models))
+    app.include_router(sample_router(samples))
     if reports is not None:
         _dashboard(app, Path(reports))
     _landing(app, models, reports is not None)
@@ -289,14 +290,17 @@ class TokenGuard:
         return await response(scope, receive, send)
 
 
-def _inference_routes(app: FastAPI, models: Models) -> None:
-    @app.exception_handler(InputError)
-    async def _input_error(_request, exc: InputError):
-        return JSONResponse(
-            status_code=422, content={"detail": [{"loc": ["body", exc.field], "msg": str(exc)}]}
-        )
+async def _input_error(_request, exc: InputError):
+    return JSONResponse(
+        status_code=422, content={"detail": [{"loc": ["body", exc.field], "msg": str(exc)}]}
+    )
 
-    @app.get("/healthz", response_model=Health)
+
+def inference_router(models: Models) -> APIRouter:
+    """Health, the models' contracts, ``/predict`` and ``/compare``."""
+    router = APIRouter()
+
+    @router.get("/healthz", response_model=Health)
     def healthz() -> dict:
         return {
             "status": "ok",
@@ -304,11 +308,11 @@ def _inference_routes(app: FastAPI, models: Models) -> None:
             "queued": {k: w.queued for k, w in models.workers.items()},
         }
 
-    @app.get("/models", response_model=ModelsResponse, dependencies=only_query())
+    @router.get("/models", response_model=ModelsResponse, dependencies=only_query())
     def list_models() -> dict:
         return {"models": [w.predictor.describe() for w in models.workers.values()]}
 
-    @app.post(
+    @router.post(
         "/predict",
         response_model=PredictResponse,
         response_model_exclude_none=True,
@@ -323,7 +327,7 @@ def _inference_routes(app: FastAPI, models: Models) -> None:
         worker = models.get(model)
         return await models.answer(worker, await read_inputs(request))
 
-    @app.post(
+    @router.post(
         "/compare",
         response_model=CompareResponse,
         response_model_exclude_none=True,
@@ -341,16 +345,21 @@ def _inference_routes(app: FastAPI, models: Models) -> None:
         answers = await asyncio.gather(*(models.answer(w, raw) for w in workers))
         return {"predictions": dict(zip(names, answers, strict=True))}
 
+    return router
 
-def _sample_routes(app: FastAPI, samples: TestSampleSource) -> None:
-    @app.get("/samples", response_model=TestSamples, dependencies=only_query("model", "n"))
+
+def sample_router(samples: TestSampleSource) -> APIRouter:
+    """The served models' test samples, and the comparison page that offers them."""
+    router = APIRouter()
+
+    @router.get("/samples", response_model=TestSamples, dependencies=only_query("model", "n"))
     def list_samples(
         model: str | None = Query(None, description="whose test split (default: the first model)"),
         n: int = Query(12, ge=1, le=200),
     ) -> dict:
         return {"samples": samples.list(model, n)}
 
-    @app.get(
+    @router.get(
         "/samples/{route}/{frame}", response_model=PredictRequest, dependencies=only_query("model")
     )
     def sample_inputs(
@@ -362,9 +371,11 @@ def _sample_routes(app: FastAPI, samples: TestSampleSource) -> None:
         body, target = samples.inputs(model, f"{route}/{frame:04d}")
         return JSONResponse(body, headers={"X-Target-Waypoints": json.dumps(target)})
 
-    @app.get("/compare-ui", include_in_schema=False)
+    @router.get("/compare-ui", include_in_schema=False)
     def compare_ui():
         return FileResponse(STATIC / "compare.html", media_type="text/html")
+
+    return router
 
 
 def _docs(app: FastAPI) -> None:
