@@ -19,6 +19,22 @@ H = 3  # history frames
 HISTORY_STRIDE = 5  # frames between history frames (project choice)
 MAX_ACTORS = 64  # A: padded actor rows
 ACTOR_FEATURES = 10  # x, y, sin yaw, cos yaw, length, width, height, vx, vy, distance
+
+
+class ActorColumn:
+    """Where each feature sits in a row of the actor table (the sidecar's ``actors``,
+    ``[..., ACTOR_FEATURES]``, ego frame): every reader and the writer index by these
+    names, never by numbers (as nuPlan's ``AgentInternalIndex``)."""
+
+    X, Y = 0, 1
+    XY = slice(0, 2)  # position, m
+    HEADING = slice(2, 4)  # sin yaw, cos yaw
+    SIZE = slice(4, 7)  # length, width, height, m
+    FOOTPRINT = slice(4, 6)  # length, width, m
+    VELOCITY = slice(7, 9)  # vx, vy, m/s
+    DISTANCE = 9  # from the ego, m
+
+
 FUTURE_FEATURES = 6  # x, y, sin yaw, cos yaw, vx, vy
 EGO_FEATURES = 3  # speed, longitudinal acceleration, yaw rate
 MAX_LIGHTS = 8  # traffic lights of the privileged scene state, nearest stop line first

@@ -28,7 +28,7 @@ import torch
 from torchmetrics import Metric
 from torchmetrics.functional.classification import binary_auroc
 
-from datamodules.constants import ACTOR_RADIUS_M, KS, NEAR_M, T_A, WAYPOINT_STEP_S, K
+from datamodules.constants import ACTOR_RADIUS_M, KS, NEAR_M, T_A, WAYPOINT_STEP_S, ActorColumn, K
 from datamodules.samples import Sidecar
 from lit_modules.matching import greedy_match
 from lit_modules.metrics import _l2, dynamics_errors, selector_counts
@@ -64,7 +64,10 @@ def mean_pairwise_distance(xy: torch.Tensor, mask: torch.Tensor) -> torch.Tensor
 def constant_velocity_futures(actors: torch.Tensor, steps: int = T_A) -> torch.Tensor:
     """``[B, A, T_a, 2]``: every actor's position moved on at its current velocity."""
     t = torch.arange(1, steps + 1, device=actors.device, dtype=actors.dtype) * WAYPOINT_STEP_S
-    return actors[..., None, 0:2] + actors[..., None, 7:9] * t[None, None, :, None]
+    return (
+        actors[..., None, ActorColumn.XY]
+        + actors[..., None, ActorColumn.VELOCITY] * t[None, None, :, None]
+    )
 
 
 def slot_report(out: StudentOutput, sidecar: Sidecar) -> dict[str, torch.Tensor]:
@@ -72,11 +75,11 @@ def slot_report(out: StudentOutput, sidecar: Sidecar) -> dict[str, torch.Tensor]
     slots = out["slots"]
     centre = slots["centre"].detach().float()
     actors, valid = sidecar["actors"].float(), sidecar["actor_mask"]
-    matched = greedy_match(centre, actors[..., :2], valid)
+    matched = greedy_match(centre, actors[..., ActorColumn.XY], valid)
     ok = matched >= 0
     partner = actors.gather(1, matched.clamp(min=0)[..., None].expand(-1, -1, actors.shape[-1]))
     err = _l2(centre, partner[..., :2]).masked_fill(~ok, torch.nan)
-    dist = partner[..., 9].masked_fill(~ok, torch.nan)
+    dist = partner[..., ActorColumn.DISTANCE].masked_fill(~ok, torch.nan)
     relevant = sidecar["relevant"] & valid
     own = out["selected"]  # the model's own hard top K over all slots
     own_actor = matched.gather(1, own)
@@ -86,7 +89,7 @@ def slot_report(out: StudentOutput, sidecar: Sidecar) -> dict[str, torch.Tensor]
         "centre_err": err,
         "actor_dist": dist,
         "slot_spread": mean_pairwise_distance(centre, torch.ones_like(ok)),
-        "actor_spread": mean_pairwise_distance(actors[..., :2], valid),
+        "actor_spread": mean_pairwise_distance(actors[..., ActorColumn.XY], valid),
         "objectness": torch.sigmoid(slots["objectness"].detach().float()),
         "n_relevant": relevant.sum(1),
     }

@@ -22,7 +22,7 @@ import pyarrow.parquet as pq
 import torch
 import yaml
 
-from datamodules.constants import CYCLIST, HIGH_RELEVANCE, NEAR_M, PEDESTRIAN, T
+from datamodules.constants import CYCLIST, HIGH_RELEVANCE, NEAR_M, PEDESTRIAN, ActorColumn, T
 from datamodules.errors import command
 from datamodules.files import atomic_write, atomic_write_text
 from lit_modules.checkpoint import load_module, run_datamodule
@@ -89,7 +89,9 @@ def sample_rows(batch: dict, pred: torch.Tensor, tags: dict[str, np.ndarray]) ->
         "fde": e[:, -1].tolist(),
         **{f"l2_h{h + 1}": e[:, h].tolist() for h in range(T)},
         "n_valid_actors": valid.sum(1).tolist(),
-        "n_actors_20m": ((sc["actors"][..., 9] <= NEAR_M) & valid).sum(1).tolist(),
+        "n_actors_20m": ((sc["actors"][..., ActorColumn.DISTANCE] <= NEAR_M) & valid)
+        .sum(1)
+        .tolist(),
         "vru_present": vru.any(1).tolist(),
         "high_relevance_present": ((sc["relevance"] >= HIGH_RELEVANCE) & valid).any(1).tolist(),
         "n_relevant": (sc["relevant"] & valid).sum(1).tolist(),

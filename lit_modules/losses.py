@@ -9,7 +9,13 @@ from __future__ import annotations
 import torch
 from torch.nn import functional as F
 
-from datamodules.constants import CENTRE_SCALE_M, DEPTH_SCALE_M, SIZE_SCALE_M, VELOCITY_SCALE_MPS
+from datamodules.constants import (
+    CENTRE_SCALE_M,
+    DEPTH_SCALE_M,
+    SIZE_SCALE_M,
+    VELOCITY_SCALE_MPS,
+    ActorColumn,
+)
 from lit_modules.blocks import gather_rows
 from lit_modules.config import LossWeights
 from lit_modules.matching import greedy_match
@@ -72,10 +78,10 @@ def attribute_loss(slots, sidecar, matched, scaled: bool = False) -> torch.Tenso
     u = _units(scaled)
     a = gather_rows(sidecar["actors"], matched)[is_matched]  # x, y, sin, cos, l, w, h, vx, vy, d
     loss = (
-        F.l1_loss(slots["centre"][is_matched], a[:, 0:2]) / u["centre"]
-        + F.l1_loss(slots["size"][is_matched], a[:, 4:7]) / u["size"]
-        + F.l1_loss(slots["heading"][is_matched], a[:, 2:4])
-        + F.l1_loss(slots["velocity"][is_matched], a[:, 7:9]) / u["velocity"]
+        F.l1_loss(slots["centre"][is_matched], a[:, ActorColumn.XY]) / u["centre"]
+        + F.l1_loss(slots["size"][is_matched], a[:, ActorColumn.SIZE]) / u["size"]
+        + F.l1_loss(slots["heading"][is_matched], a[:, ActorColumn.HEADING])
+        + F.l1_loss(slots["velocity"][is_matched], a[:, ActorColumn.VELOCITY]) / u["velocity"]
     )
     view = gather_rows(sidecar["image_view"], matched)
     seen = is_matched & (view >= 0)
@@ -151,7 +157,7 @@ def compute_losses(
     if {"obj", "attr", "sel", "dyn"} & w.active():
         sc = batch["sidecar"]
         matched = greedy_match(
-            out["slots"]["centre"].detach(), sc["actors"][..., :2], sc["actor_mask"]
+            out["slots"]["centre"].detach(), sc["actors"][..., ActorColumn.XY], sc["actor_mask"]
         )
         if w.obj > 0:
             terms["obj"] = objectness_loss(out["slots"], sc, matched)

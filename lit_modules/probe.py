@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from datamodules.constants import CYCLIST, NEAR_M, PEDESTRIAN
+from datamodules.constants import CYCLIST, NEAR_M, PEDESTRIAN, ActorColumn
 from datamodules.errors import command
 from datamodules.files import atomic_write_text
 from lit_modules.checkpoint import load_module, run_datamodule
@@ -42,12 +42,15 @@ DETECTION = ("lead_present", "vru_20m")
 def actor_targets(sidecar: dict[str, torch.Tensor]) -> dict[str, np.ndarray]:
     """The probes' targets of one batch from its sidecar group."""
     a, m, cls = sidecar["actors"].float(), sidecar["actor_mask"], sidecar["actor_class"]
-    dist = a[..., 9].masked_fill(~m, float("inf"))
+    dist = a[..., ActorColumn.DISTANCE].masked_fill(~m, float("inf"))
     nearest = dist.argmin(1)
-    xy = a[torch.arange(a.shape[0]), nearest, :2]
+    xy = a[torch.arange(a.shape[0]), nearest, ActorColumn.XY]
     any_actor = m.any(1)
     ahead = (
-        m & (a[..., 0] > 0) & (a[..., 0] <= LEAD_RANGE_M) & (a[..., 1].abs() <= LEAD_HALF_WIDTH_M)
+        m
+        & (a[..., ActorColumn.X] > 0)
+        & (a[..., ActorColumn.X] <= LEAD_RANGE_M)
+        & (a[..., ActorColumn.Y].abs() <= LEAD_HALF_WIDTH_M)
     )
     vru = m & ((cls == PEDESTRIAN) | (cls == CYCLIST)) & (dist <= NEAR_M)
     return {

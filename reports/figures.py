@@ -12,6 +12,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Polygon
 
+from datamodules.constants import ActorColumn
 from datamodules.lmdrive.conventions import CAMERA_RIG, VIEWS, box_corners, project_to_image
 from lit_modules.metrics import horizon_names
 
@@ -87,7 +88,8 @@ def sample_figure(
         actors, mask = sidecar["actors"], sidecar["actor_mask"]
         chosen = set(int(i) for i in sidecar["selected"] if i >= 0)
         for i in np.nonzero(mask)[0]:
-            x, y, s, c, length, width = actors[i, :6]
+            (x, y), (s, c) = actors[i, ActorColumn.XY], actors[i, ActorColumn.HEADING]
+            length, width = actors[i, ActorColumn.FOOTPRINT]
             corners = box_corners(x, y, float(np.arctan2(s, c)), length, width, 0.0, 1.0)[::2, :2][
                 [0, 1, 3, 2]
             ]

@@ -31,6 +31,7 @@ from datamodules.constants import (
     STOPPED_MPS,
     T_A,
     WAYPOINT_STRIDE,
+    ActorColumn,
     T,
     generator_hash,
 )
@@ -329,21 +330,13 @@ def actor_features(act: EgoFrameActors) -> np.ndarray:
     """B_t: ``[m, ACTOR_FEATURES]`` x, y, sin yaw, cos yaw, length, width, height, vx, vy,
     distance of each actor."""
     features = np.zeros((len(act.ids), ACTOR_FEATURES))
-    if len(act.ids):
-        features[:] = np.column_stack(
-            [
-                act.xy[:, 0],
-                act.xy[:, 1],
-                np.sin(act.yaw),
-                np.cos(act.yaw),
-                act.size[:, 0],
-                act.size[:, 1],
-                act.size[:, 2],
-                act.vel[:, 0],
-                act.vel[:, 1],
-                act.distance,
-            ]
-        )
+    if not len(act.ids):
+        return features
+    features[:, ActorColumn.XY] = act.xy
+    features[:, ActorColumn.HEADING] = np.column_stack([np.sin(act.yaw), np.cos(act.yaw)])
+    features[:, ActorColumn.SIZE] = act.size
+    features[:, ActorColumn.VELOCITY] = act.vel
+    features[:, ActorColumn.DISTANCE] = act.distance
     return features
 
 
