@@ -60,6 +60,35 @@ def pytest_collection_modifyitems(config, items) -> None:
         item.add_marker(tier(item))
 
 
+_STATUS = pytest.StashKey[str | None]()
+
+
+def _checkout_status() -> str | None:
+    """``git status --porcelain`` of the checkout the tests run from (None outside git)."""
+    import subprocess
+
+    root = Path(__file__).resolve().parent.parent
+    run = subprocess.run(
+        ["git", "-C", str(root), "status", "--porcelain"], capture_output=True, text=True
+    )
+    return run.stdout if run.returncode == 0 else None
+
+
+def pytest_sessionstart(session) -> None:
+    session.config.stash[_STATUS] = _checkout_status()
+
+
+def pytest_sessionfinish(session, exitstatus) -> None:
+    """The suite leaves the checkout as it found it: a file a test writes into it would mark
+    every artifact made from the checkout afterwards (and those of tests still running)
+    ``+dirty``."""
+    before, after = session.config.stash.get(_STATUS, None), _checkout_status()
+    if before is not None and after is not None and after != before:
+        new = sorted(set(after.splitlines()) - set(before.splitlines()))
+        print(f"\nerror: the tests changed the checkout: {new}", flush=True)
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
+
+
 @pytest.fixture(scope="session", autouse=True)
 def town_cache(tmp_path_factory) -> Path:
     cache = tmp_path_factory.mktemp("town-cache")

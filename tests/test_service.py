@@ -129,10 +129,12 @@ def test_schemathesis_stateful_phase_walks_samples_to_predictions(app):
     assert {("POST /predict", 200), ("POST /compare", 200)} & set(seen), seen
 
 
-def test_schemathesis_run_passes_every_phase_with_every_check(app):
+def test_schemathesis_run_passes_every_phase_with_every_check(app, tmp_path):
     """``schemathesis run --checks all`` against /openapi.json on a live server, as a user
     would run it: the examples, coverage, fuzzing and stateful phases, no failure and no
-    error (the seed is printed by the tool)."""
+    error (the seed is printed by the tool). It runs in a temporary folder: the tool writes
+    its crash cache (``.schemathesis/``) into its working directory, which must not be the
+    checkout (that would mark every later record's revision ``+dirty``)."""
     import os
     import subprocess
     import sys
@@ -148,6 +150,7 @@ def test_schemathesis_run_passes_every_phase_with_every_check(app):
             capture_output=True,
             text=True,
             env=env,
+            cwd=tmp_path,
             timeout=600,
         )
     summary = run.stdout[run.stdout.rfind("SUMMARY") :]
