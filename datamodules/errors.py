@@ -21,6 +21,10 @@ class UserError(Exception):
         super().__init__(problem if fix is None else f"{problem}\n  fix: {fix}")
 
 
+class ConfigError(UserError, ValueError):
+    """A configuration that cannot be built; the message names the setting and the fix."""
+
+
 class DataError(UserError, RuntimeError):
     """Bad or inconsistent data; the message names the path and says what to do."""
 

@@ -1,10 +1,10 @@
 """The error a configuration that cannot be built raises; its own module so that every
-other module of the package (the config, the interfaces) can import it without a cycle."""
+other module of the package (the config, the interfaces) can import it without a cycle.
+The class lives in :mod:`datamodules.errors`, so that the data configuration raises the
+same one."""
 
 from __future__ import annotations
 
-from datamodules.errors import UserError
+from datamodules.errors import ConfigError
 
-
-class ConfigError(UserError, ValueError):
-    """A configuration that cannot be built; the message names the setting and the fix."""
+__all__ = ["ConfigError"]
