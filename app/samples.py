@@ -41,7 +41,9 @@ class TestSampleSource:
         from datamodules.datamodule import LMDriveDataModule
 
         try:
-            dm = LMDriveDataModule.from_run_config(predictor.run_config, cache=False, images=False)
+            dm = LMDriveDataModule.from_run_config(
+                predictor.run_config, {"cache.enabled": False, "images": False}
+            )
             dm.setup("test")
         except Exception:  # the dataset may live on another machine
             return None

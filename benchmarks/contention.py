@@ -75,15 +75,16 @@ def loop_step_s(config: str, threads: int, env: dict, steps: int) -> float:
 
 def fit_wall_s(config: str, steps: int, procs: int, env: dict, data, out: Path) -> float:
     cmd = [sys.executable, "-m", "lit_modules.fit", "--config", f"configs/cpu/{config}.yaml"]
-    cmd += ["--data.root", str(data.root), "--data.labels_dir", str(data.labels_dir)]
-    cmd += ["--data.cache_dir", str(data.cache_dir), "--data.generate_preset", "null"]
-    cmd += ["--data.split_ratio", "[0.7, 0.15, 0.15]", "--data.build_labels", "false"]
+    cmd += ["--data.config.root", str(data.root), "--data.config.labels.dir", str(data.labels_dir)]
+    cmd += ["--data.config.cache.dir", str(data.cache_dir), "--data.config.generate_preset", "null"]
+    cmd += ["--data.config.splits.ratio", "[0.7, 0.15, 0.15]"]
+    cmd += ["--data.config.labels.build", "false"]
     cmd += ["--trainer.max_steps", str(steps), "--trainer.limit_val_batches", "0"]
     cmd += ["--run.subset_val_every_n_steps", "0", "--run.checkpoint_every_n_steps", "100000"]
     cmd += ["--trainer.enable_progress_bar", "false", "--trainer.default_root_dir", str(out)]
     if procs > 1:
         cmd += ["--trainer.accelerator", "cpu", "--trainer.devices", str(procs)]
-        cmd += ["--trainer.strategy", "ddp", "--data.batch_size", str(16 // procs)]
+        cmd += ["--trainer.strategy", "ddp", "--data.config.loader.batch_size", str(16 // procs)]
     t0 = time.perf_counter()
     res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=env)
     if res.returncode != 0:
@@ -121,7 +122,7 @@ def main() -> None:
             from datamodules.frame_cache.store import CacheKey
             from lit_modules.presets import render
 
-            d = render(args.config, "cpu")["data"]
+            d = render(args.config, "cpu")["data"]["config"]
             key = CacheKey(tuple(d["image_size"]), tuple(d["views"]))
             data = stack.enter_context(bench_data(args.data, args.routes, 2, key))
         print(f"{os.cpu_count()} CPUs, {args.config}, {args.competitors} busy competitor(s)")

@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import multiprocessing as mp
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,7 @@ from bench_data import bench_data
 from torch.utils.data import DataLoader, Subset
 
 from datamodules.cli import image_size
+from datamodules.config import CacheConfig, DataConfig, LabelConfig, LoaderConfig, SplitConfig
 from datamodules.datamodule import LMDriveDataModule
 from datamodules.dataset import history_frames
 from datamodules.frame_cache.store import CacheKey, RouteFrames, cache_dir
@@ -106,16 +108,18 @@ def main() -> None:
             f"cache build: {cs['frames_cached']} frames in {cs['seconds']:.1f} s "
             f"({cs['frames_per_second']:.1f} frames/s, {cs['bytes_cached'] / 2**20:.0f} MiB)"
         )
-        common = {
-            "root": str(bd.root),
-            "labels_dir": str(bd.labels_dir),
-            "image_size": args.image_size,
-            "history": args.history,
-            "split_ratio": (1.0, 0.0, 0.0),
-            "num_workers": 0,
-        }
-        plain = LMDriveDataModule(**common)
-        cached = LMDriveDataModule(**common, cache=True, cache_dir=str(bd.cache_dir))
+        common = DataConfig(
+            root=str(bd.root),
+            labels=LabelConfig(dir=str(bd.labels_dir)),
+            splits=SplitConfig(ratio=(1.0, 0.0, 0.0)),
+            image_size=args.image_size,
+            history=args.history,
+            loader=LoaderConfig(num_workers=0),
+        )
+        plain = LMDriveDataModule(common)
+        cached = LMDriveDataModule(
+            replace(common, cache=CacheConfig(enabled=True, dir=str(bd.cache_dir)))
+        )
         plain.setup("fit")
         cached.setup("fit")
         ds, ds_cached = plain.datasets["train"], cached.datasets["train"]

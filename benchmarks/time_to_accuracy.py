@@ -47,7 +47,7 @@ RECIPES = {
         "0",
         "--model.fused_adamw",
         "false",
-        "--data.frozen_features",
+        "--data.config.cache.frozen_features",
         "false",
     ],
     "preset": [],
@@ -56,7 +56,7 @@ RECIPES = {
         "null",
         "--model.config.encoder.frozen_stages",
         "0",
-        "--data.frozen_features",
+        "--data.config.cache.frozen_features",
         "false",
     ],
 }
@@ -90,10 +90,10 @@ def stop_at(target: float) -> list[str]:
 
 def run(recipe: str, args, out: Path) -> dict:
     cmd = [sys.executable, "-m", "lit_modules.fit", "--config", f"configs/cpu/{args.config}.yaml"]
-    cmd += ["--data.root", str(args.data), "--trainer.default_root_dir", str(out)]
+    cmd += ["--data.config.root", str(args.data), "--trainer.default_root_dir", str(out)]
     cmd += ["--trainer.max_steps", str(args.max_steps), "--trainer.max_epochs", "-1"]
     cmd += ["--trainer.val_check_interval", str(args.val_every)]
-    cmd += ["--data.eval_sample_interval", "2", "--trainer.enable_progress_bar", "false"]
+    cmd += ["--data.config.eval_sample_interval", "2", "--trainer.enable_progress_bar", "false"]
     cmd += ["--run.early_stop_patience", "1000000", "--run.resume", "false"]
     # No subset validations (the training clock would count them) and the same checkpoints.
     cmd += [

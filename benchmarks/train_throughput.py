@@ -56,6 +56,7 @@ from pathlib import Path
 import torch
 from torch.utils.flop_counter import FlopCounterMode, conv_flop_count
 
+from datamodules.config import CacheConfig, DataConfig, LabelConfig, SplitConfig
 from lit_modules.config import EncoderConfig, LossWeights, ModelConfig, PlannerConfig
 from lit_modules.losses import compute_losses
 from lit_modules.models import build_model, privileged_inputs
@@ -77,14 +78,11 @@ BF16_PEAK_TFLOPS = {
 }
 
 
-def model_config(config_id: str, preset: str) -> tuple[ModelConfig, dict]:
+def model_config(config_id: str, preset: str) -> tuple[ModelConfig, DataConfig]:
     r = render(config_id, preset)
-    m, d = r["model"]["config"], r["data"]
+    m, d = r["model"]["config"], DataConfig.from_dict(r["data"]["config"])
     enc = EncoderConfig(
-        **m["encoder"],
-        image_size=tuple(d["image_size"]),
-        views=len(d["views"]),
-        history=d["history"],
+        **m["encoder"], image_size=d.image_size, views=len(d.views), history=d.history
     )
     cfg = ModelConfig(
         config_id=config_id,
@@ -274,25 +272,30 @@ def _to(batch: dict, device) -> dict:
     }
 
 
-def real_batches(data: dict, mode: str, bench: dict, batch_size: int, device, encoder=None):
+def real_batches(data: DataConfig, mode: str, bench: dict, batch_size: int, device, encoder=None):
     """Batches of the preset's DataModule (``cache`` or ``jpeg``) on the benchmark data,
     moved to ``device`` as Lightning does; yields ``(batch, seconds waited for it)``."""
     from datamodules.datamodule import LMDriveDataModule
     from lit_modules.frozen_features import build_frozen_features
 
-    keys = ("image_size", "views", "history", "num_workers", "pin_memory", "sample_interval")
-    dm = LMDriveDataModule(
+    config = DataConfig(
         root=bench["root"],
-        labels_dir=bench["labels_dir"],
-        cache=mode == "cache",
-        cache_dir=bench["cache_dir"],
-        batch_size=batch_size,
-        split_ratio=(1.0, 0.0, 0.0),
-        frozen_features=encoder is not None and mode == "cache",
-        **{k: data[k] for k in keys},
+        labels=LabelConfig(dir=bench["labels_dir"]),
+        splits=SplitConfig(ratio=(1.0, 0.0, 0.0)),
+        image_size=data.image_size,
+        views=data.views,
+        history=data.history,
+        sample_interval=data.sample_interval,
+        loader=replace(data.loader, batch_size=batch_size, eval_batch_size=None),
+        cache=CacheConfig(
+            enabled=mode == "cache",
+            dir=bench["cache_dir"],
+            frozen_features=encoder is not None and mode == "cache",
+        ),
     )
+    dm = LMDriveDataModule(config)
     dm.setup("fit")
-    if dm.frozen_features:
+    if config.cache.frozen_features:
         dm.use_frozen_features(build_frozen_features(dm, encoder)["name"])
     while True:
         it = iter(dm.train_dataloader())
@@ -318,7 +321,7 @@ def with_frozen_features(batch: dict, encoder) -> dict:
 
 
 def batch_sources(
-    cfg: ModelConfig, data: dict, modes, bench_root, b: int, device, warm_up, encoder=None
+    cfg: ModelConfig, data: DataConfig, modes, bench_root, b: int, device, warm_up, encoder=None
 ) -> dict[str, Iterator]:
     """One batch iterator per mode, each warmed up (the loader's start-up and whatever its
     workers prefetched meanwhile are not timed); with ``encoder``, batches carry its frozen
@@ -332,7 +335,7 @@ def batch_sources(
             sources[mode] = iter(lambda fixed=fixed: (fixed, 0.0), None)
         else:
             sources[mode] = real_batches(data, mode, bench_root, b, device, encoder)
-        for _ in range(2 + (data["num_workers"] * 2 if mode != "synthetic" else 0)):
+        for _ in range(2 + (data.loader.num_workers * 2 if mode != "synthetic" else 0)):
             warm_up(next(sources[mode])[0])
     return sources
 
@@ -409,8 +412,8 @@ def bench(
     # Weights do not change the speed: every variant starts from the same random init.
     cfg = replace(cfg, encoder=replace(cfg.encoder, pretrained_path=None, **encoder))
     if num_workers is not None:
-        data = {**data, "num_workers": num_workers}
-    b = batch_size or data["batch_size"]
+        data = replace(data, loader=replace(data.loader, num_workers=num_workers))
+    b = batch_size or data.loader.batch_size
     torch.manual_seed(0)
     model = build_model(cfg).to(device).train()
     opt = adamw(model.parameters(), 2e-4, 1e-4, fused=settings["fused"])
@@ -427,7 +430,9 @@ def bench(
     step = make_step(model, forward, cfg, opt, clock, autocast)
     encoder = getattr(model, "encoder", None)
     split = encoder is not None and encoder.split is not None
-    features = settings["features"] if settings["features"] is not None else data["frozen_features"]
+    features = (
+        settings["features"] if settings["features"] is not None else data.cache.frozen_features
+    )
     t0 = time.perf_counter()
     sources = batch_sources(
         cfg, data, modes, bench_root, b, device, step, encoder if features and split else None
@@ -462,7 +467,7 @@ def bench(
     else:
         common["peak_gflops"] = matmul_peak_flops(device) / 1e9
     clock.take()
-    return [mode_result(common, mode, timings[mode], b, data["num_workers"]) for mode in modes]
+    return [mode_result(common, mode, timings[mode], b, data.loader.num_workers) for mode in modes]
 
 
 def run_isolated(args, preset: str, cid: str, variant: str, bench_root: dict | None) -> list[dict]:
@@ -570,7 +575,7 @@ def main() -> None:
                 from datamodules.frame_cache.store import CacheKey
 
                 _, data = model_config(args.configs[0], preset)
-                key = CacheKey(tuple(data["image_size"]), tuple(data["views"]))
+                key = CacheKey(data.image_size, data.views)
                 bd = stack.enter_context(bench_data(args.data, args.routes, 2, key))
                 bench_root = {
                     "root": str(bd.root),

@@ -4,167 +4,60 @@ from __future__ import annotations
 
 import hashlib
 import logging
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import lightning as L
 import numpy as np
 import torch
 from torch.utils.data import DataLoader, Subset
 
-from datamodules.constants import H, generator_hash
+from datamodules.config import DataConfig, run_data_config
+from datamodules.constants import generator_hash
 from datamodules.dataset import SidecarDataset, sample_refs
 from datamodules.errors import DataError
 from datamodules.frame_cache.features import features_status, route_features
 from datamodules.frame_cache.store import CacheKey, RouteFrames, cache_dir
-from datamodules.lmdrive.conventions import VIEWS
 from datamodules.lmdrive.reader import Route, RouteInfo, list_routes
 from datamodules.prepare import Preparation, check_ready, prepare, unusable_routes
 from datamodules.samples import collate
 from datamodules.sampling import ResumableLoader, ShardedBatchSampler
 from datamodules.sidecar.build import SUMMARY_FILE
 from datamodules.sidecar.generator import RouteLabelArrays, label_dir
-from datamodules.splits import PAPER_RATIO, SPLITS, SplitSpec, split_routes
-from datamodules.teacher import TEACHER_MODES, read_teacher, teacher_targets
+from datamodules.splits import SPLITS, split_routes
+from datamodules.teacher import read_teacher, teacher_targets
 
 log = logging.getLogger(__name__)
-
-
-def _check_arguments(teacher: str, teacher_file, views, history: int, interval: int) -> None:
-    """Refuse settings that cannot make a dataset, naming the setting."""
-    if teacher not in TEACHER_MODES:
-        raise DataError(
-            f"unknown teacher mode {teacher!r}", f"use one of {', '.join(TEACHER_MODES)}"
-        )
-    if teacher != "none" and not teacher_file:
-        raise DataError(
-            f"teacher mode {teacher!r} needs a teacher export",
-            "pass data.teacher_file (written by python -m lit_modules.export_teacher)",
-        )
-    unknown = [v for v in views if v not in VIEWS]
-    if unknown or not views:
-        raise DataError(f"unknown views {unknown}", f"choose among {', '.join(VIEWS)}")
-    if history < 1 or interval < 1:
-        raise DataError(
-            "history and sample_interval must be at least 1",
-            "fix data.history / data.sample_interval",
-        )
 
 
 class LMDriveDataModule(L.LightningDataModule):
     """Route-disjoint splits of labelled routes, batched per the DESIGN §5 contract.
 
     Args:
-        root: dataset root (route folders and ``dataset_index.txt``).
-        labels_dir: where the label folders live (default: inside each route).
-        build_labels: build missing or stale labels in ``prepare_data`` instead of refusing.
-        label_workers: processes for that build.
-        split_mode: ``route`` (the paper), ``town`` or ``weather`` held out.
-        split_ratio: train/val/test route ratio for ``route`` mode.
-        split_seed: seed of the route shuffle.
-        val_holdout, test_holdout: towns (``town03``) or weather ids held out in the other modes.
-        image_size: model input (width, height) per view.
-        views: camera views fed to the model, in order.
-        history: input history frames H (stride 5 frames).
-        sample_interval: use every n-th frame of a training route as a sample.
-        eval_sample_interval: the same for val/test (default: ``sample_interval``).
-        generate_preset: when ``root`` holds no dataset, generate this embedded preset there
-            first (``prepare_data``), e.g. ``quick``.
-        batch_size, eval_batch_size: loader batch sizes.
-        num_workers, pin_memory: DataLoader settings.
-        seed: seed of the training sample order and the validation subset.
-        subset_val_size: samples in the subset-validation loader.
-        teacher: ``none``, ``valid`` (each sample's own teacher waypoints) or ``shuffled``
-            (another sample's, under a fixed permutation).
-        teacher_file: the teacher export for ``valid``/``shuffled``.
-        sidecar_in_eval: deliver the sidecar group in val/test batches too (for the actor
-            diagnostics; models only ever receive the inputs group).
-        cache: read images from the model-resolution frame cache (built in ``prepare_data``
-            when missing or stale) instead of decoding JPEGs on every step.
-        cache_dir: where the cache lives (default: inside each route).
-        images: read the camera images; off for models that never look at them, whose
-            batches then carry black images of the contract's shape (no decoding, no copy).
-            The sample set is the same either way.
-        frozen_features: training and validation batches carry the encoder's frozen
-            stages' output from the frozen-feature cache (a ``frozen`` group) and black
-            images, once :meth:`use_frozen_features` names the cache
-            (``python -m lit_modules.fit`` builds it and does); needs ``cache``.
+        config: the dataset, splits, samples and loaders (:class:`DataConfig`;
+            ``data.config`` in a run's YAML and on the command line).
 
     Under DDP each rank loads its own shard of every split (:mod:`datamodules.sampling`):
     run with ``trainer.use_distributed_sampler=false`` (``python -m lit_modules.fit`` sets it).
     """
 
-    def __init__(
-        self,
-        root: str = "data/quick",
-        labels_dir: str | None = None,
-        build_labels: bool = False,
-        label_workers: int = 1,
-        split_mode: str = "route",
-        split_ratio: tuple[float, float, float] = PAPER_RATIO,
-        split_seed: int = 0,
-        val_holdout: list[str] | None = None,
-        test_holdout: list[str] | None = None,
-        image_size: tuple[int, int] = (128, 96),
-        views: tuple[str, ...] = VIEWS,
-        history: int = H,
-        sample_interval: int = 1,
-        eval_sample_interval: int | None = None,
-        generate_preset: str | None = None,
-        batch_size: int = 16,
-        eval_batch_size: int | None = None,
-        num_workers: int = 2,
-        pin_memory: bool = False,
-        seed: int = 0,
-        subset_val_size: int = 256,
-        teacher: str = "none",
-        teacher_file: str | None = None,
-        sidecar_in_eval: bool = True,
-        cache: bool = False,
-        cache_dir: str | None = None,
-        images: bool = True,
-        frozen_features: bool = False,
-    ):
+    def __init__(self, config: DataConfig = DataConfig()):  # noqa: B008 - frozen dataclass default
         super().__init__()
-        _check_arguments(teacher, teacher_file, views, history, sample_interval)
-        self.root = Path(root)
-        self.labels_root = Path(labels_dir) if labels_dir else None
-        self.split = SplitSpec(
-            split_mode,
-            tuple(split_ratio),
-            split_seed,
-            tuple(val_holdout or ()),
-            tuple(test_holdout or ()),
-        )
-        self.image_size = (int(image_size[0]), int(image_size[1]))
-        self.views = tuple(views)
-        self.history = history
-        self.sample_interval = sample_interval
-        self.eval_sample_interval = eval_sample_interval or sample_interval
-        self.batch_size = batch_size
-        self.eval_batch_size = eval_batch_size or batch_size
-        self.num_workers = num_workers
-        self.pin_memory = pin_memory
-        self.seed = seed
-        self.subset_val_size = subset_val_size
-        self.teacher = teacher
-        self.teacher_file = Path(teacher_file) if teacher_file else None
-        self.sidecar_in_eval = sidecar_in_eval
-        self.cache_key = CacheKey(self.image_size, self.views) if cache else None
-        self.cache_root = Path(cache_dir) if cache_dir else None
-        self.images = images
-        if frozen_features and not cache:
-            raise DataError(
-                "data.frozen_features needs the frame cache (the features are built from it)",
-                "set data.cache=true or data.frozen_features=false",
-            )
-        self.frozen_features = frozen_features
+        self.config = config if isinstance(config, DataConfig) else DataConfig.from_dict(config)
+        c = self.config
+        self.root = Path(c.root)
+        self.labels_root = Path(c.labels.dir) if c.labels.dir else None
+        self.teacher_file = Path(c.teacher.file) if c.teacher.file else None
+        self.cache_key = CacheKey(c.image_size, c.views) if c.cache.enabled else None
+        self.cache_root = Path(c.cache.dir) if c.cache.dir else None
         self.features_name: str | None = None
         self.preparation = Preparation(
             self.root,
             self.labels_root,
-            build_labels,
-            label_workers,
-            generate_preset,
+            c.labels.build,
+            c.labels.workers,
+            c.generate_preset,
             self.cache_key,
             self.cache_root,
         )
@@ -172,17 +65,26 @@ class LMDriveDataModule(L.LightningDataModule):
         self.report: dict = {}
 
     @classmethod
-    def from_run_config(cls, run_config: str | dict | None, **overrides) -> LMDriveDataModule:
-        """The DataModule a run trained on, from its stored config (the ``data`` section),
-        with ``overrides`` that are not ``None``. It never simulates new routes and carries
-        no teacher targets and no frozen features (both are only for training)."""
+    def from_run_config(
+        cls, run_config: str | dict | None, overrides: Mapping[str, Any] | None = None
+    ) -> LMDriveDataModule:
+        """The DataModule a run trained on, from its stored config (:func:`run_data_config`),
+        with the ``overrides`` (dotted field paths, ``loader.eval_batch_size``) that are not
+        ``None``. It never simulates new routes and carries no teacher targets and no
+        frozen features (both are only for training)."""
         import yaml
 
         cfg = yaml.safe_load(run_config) if isinstance(run_config, str) else (run_config or {})
-        data = dict(cfg.get("data") or {})
-        data.update({k: v for k, v in overrides.items() if v is not None})
-        data.update(teacher="none", teacher_file=None, generate_preset=None, frozen_features=False)
-        return cls(**data)
+        changes = {k: v for k, v in (overrides or {}).items() if v is not None}
+        changes.update(
+            {
+                "teacher.mode": "none",
+                "teacher.file": None,
+                "generate_preset": None,
+                "cache.frozen_features": False,
+            }
+        )
+        return cls(run_data_config(cfg).replaced(changes))
 
     def prepare_data(self) -> None:
         prepare(self.preparation)
@@ -228,7 +130,8 @@ class LMDriveDataModule(L.LightningDataModule):
                 raise DataError(
                     f"frozen features {name} are not built for {len(bad)} {split} routes: "
                     f"{', '.join(bad[:5])}",
-                    "let python -m lit_modules.fit build them (data.frozen_features=true)",
+                    "let python -m lit_modules.fit build them "
+                    "(data.config.cache.frozen_features=true)",
                     self.root,
                 )
             ds.features = [route_features(folder, name) for folder in folders]
@@ -251,8 +154,8 @@ class LMDriveDataModule(L.LightningDataModule):
                 len(failed),
                 SUMMARY_FILE,
             )
-        splits = split_routes(usable, self.split)
-        teacher = read_teacher(self.teacher_file) if self.teacher != "none" else None
+        splits = split_routes(usable, self.config.splits)
+        teacher = read_teacher(self.teacher_file) if self.config.teacher.mode != "none" else None
         self.report = {"routes_without_labels": sorted(failed), "splits": {}}
         for name in SPLITS:
             ds = self._dataset(name, splits[name], teacher)
@@ -269,11 +172,12 @@ class LMDriveDataModule(L.LightningDataModule):
             if self.cache_key is not None
             else None
         )
+        c = self.config
         refs, bad_frames = sample_refs(
             labels,
             [f.frame_ok for f in frames] if frames is not None else None,
-            self.history,
-            self.sample_interval if name == "train" else self.eval_sample_interval,
+            c.history,
+            c.sample_interval if name == "train" else c.eval_interval,
             training=name == "train",
         )
         if not refs:
@@ -286,17 +190,17 @@ class LMDriveDataModule(L.LightningDataModule):
             routes,
             labels,
             refs,
-            self.image_size,
-            self.history,
-            self.views,
+            c.image_size,
+            c.history,
+            c.views,
             teacher=None,
-            with_sidecar=(name == "train" or self.sidecar_in_eval),
+            with_sidecar=(name == "train" or c.sidecar_in_eval),
             frames=frames,
-            images=self.images,
+            images=c.images,
         )
         if teacher is not None and name == "train":
             ids = [ds.sample_id(i) for i in range(len(ds))]
-            ds.teacher = teacher_targets(ids, teacher, self.teacher, self.seed, self.teacher_file)
+            ds.teacher = teacher_targets(ids, teacher, c.teacher.mode, c.seed, self.teacher_file)
         self.report["splits"][name] = {
             "routes": len(infos),
             "samples": len(refs),
@@ -314,7 +218,7 @@ class LMDriveDataModule(L.LightningDataModule):
             len(ds),
             batch_size,
             shuffle=shuffle,
-            seed=self.seed,
+            seed=self.config.seed,
             rank=trainer.global_rank if trainer is not None else 0,
             world_size=trainer.world_size if trainer is not None else 1,
             even=shuffle,
@@ -323,11 +227,11 @@ class LMDriveDataModule(L.LightningDataModule):
             "batch_sampler": sampler,
             # Its own generator: making an iterator then never draws from the global random
             # stream, so validations and resumes leave the training's dropout masks alone.
-            "generator": torch.Generator().manual_seed(self.seed),
-            "num_workers": self.num_workers,
-            "pin_memory": self.pin_memory,
+            "generator": torch.Generator().manual_seed(self.config.seed),
+            "num_workers": self.config.loader.num_workers,
+            "pin_memory": self.config.loader.pin_memory,
             "collate_fn": collate,
-            "persistent_workers": self.num_workers > 0,
+            "persistent_workers": self.config.loader.num_workers > 0,
         }
         if shuffle:
             return ResumableLoader(ds, consumed=self._trained_batches, **kwargs)
@@ -343,29 +247,34 @@ class LMDriveDataModule(L.LightningDataModule):
         if not self.datasets:
             self.setup()
         if name not in self.datasets:
-            raise DataError(f"there is no {name} split", "give it routes (split_ratio / holdouts)")
+            raise DataError(
+                f"there is no {name} split",
+                "give it routes (data.config.splits.ratio / splits.val_holdout, test_holdout)",
+            )
         return self.datasets[name]
 
     def train_dataloader(self) -> DataLoader:
-        return self._loader(self._need("train"), self.batch_size, shuffle=True)
+        return self._loader(self._need("train"), self.config.loader.batch_size, shuffle=True)
 
     def val_dataloader(self) -> DataLoader:
-        return self._loader(self._need("val"), self.eval_batch_size, shuffle=False)
+        return self._loader(self._need("val"), self.config.loader.eval_batch, shuffle=False)
 
     def test_dataloader(self) -> DataLoader:
-        return self._loader(self._need("test"), self.eval_batch_size, shuffle=False)
+        return self._loader(self._need("test"), self.config.loader.eval_batch, shuffle=False)
 
     def subset_val_dataloader(self) -> DataLoader:
         """A fixed, seeded subset of the validation split for frequent checks."""
-        return self.subset_dataloader("val", self.subset_val_size)
+        return self.subset_dataloader("val", self.config.subset_val_size)
 
     def subset_dataloader(self, split: str, size: int) -> DataLoader:
         """``size`` samples of ``split`` drawn without replacement under the DataModule's
         seed, in sample order (the same subset every time)."""
         ds = self._need(split)
         n = min(size, len(ds))
-        idx = np.sort(np.random.default_rng(self.seed).choice(len(ds), size=n, replace=False))
-        return self._loader(Subset(ds, idx.tolist()), self.eval_batch_size, shuffle=False)
+        idx = np.sort(
+            np.random.default_rng(self.config.seed).choice(len(ds), size=n, replace=False)
+        )
+        return self._loader(Subset(ds, idx.tolist()), self.config.loader.eval_batch, shuffle=False)
 
     def split_dataloader(self, split: str) -> DataLoader:
-        return self._loader(self._need(split), self.eval_batch_size, shuffle=False)
+        return self._loader(self._need(split), self.config.loader.eval_batch, shuffle=False)

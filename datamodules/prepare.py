@@ -125,7 +125,7 @@ def check_ready(prep: Preparation, infos: list[RouteInfo]) -> None:
             "sidecar labels are",
             label_problems(prep, infos),
             prep.labels_command(),
-            " (or set data.build_labels=true); stale labels were built with other constants",
+            " (or set data.config.labels.build=true); stale labels were built with other constants",
         ),
         (
             f"the {prep.cache_key.name} frame cache is" if prep.cache_key else "",

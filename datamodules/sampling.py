@@ -38,7 +38,9 @@ class ShardedBatchSampler(Sampler[list[int]]):
         even: bool = True,
     ):
         if batch_size < 1:
-            raise DataError(f"batch size {batch_size} < 1", "set data.batch_size to at least 1")
+            raise DataError(
+                f"batch size {batch_size} < 1", "set data.config.loader.batch_size to at least 1"
+            )
         if not 0 <= rank < world_size:
             raise DataError(f"rank {rank} outside world size {world_size}", "check the launcher")
         self.n, self.batch_size, self.shuffle, self.seed = n, batch_size, shuffle, seed

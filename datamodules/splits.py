@@ -4,50 +4,21 @@ whole towns or weathers (LMDrive's own practice)."""
 from __future__ import annotations
 
 import random
-from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from datamodules.errors import DataError
 from datamodules.lmdrive.reader import RouteInfo
 
+if TYPE_CHECKING:
+    from datamodules.config import SplitConfig
+
 # The paper's 9,417 / 1,494 / 1,494 routes.
 PAPER_RATIO = (9417 / 12405, 1494 / 12405, 1494 / 12405)
 SPLITS = ("train", "val", "test")
+SPLIT_MODES = ("route", "town", "weather")
 
 
-@dataclass(frozen=True)
-class SplitSpec:
-    """How routes are assigned to splits.
-
-    ``mode="route"`` shuffles routes with ``seed`` and cuts them by ``ratio``;
-    ``mode="town"`` / ``"weather"`` puts the routes of ``val_holdout`` / ``test_holdout``
-    (town ids such as ``town03``, or weather ids) in val / test and the rest in train.
-    """
-
-    mode: str = "route"
-    ratio: tuple[float, float, float] = PAPER_RATIO
-    seed: int = 0
-    val_holdout: tuple = ()
-    test_holdout: tuple = ()
-
-    def __post_init__(self) -> None:
-        if self.mode not in ("route", "town", "weather"):
-            raise DataError(
-                f"unknown split mode {self.mode!r}", "use split_mode route, town or weather"
-            )
-        if self.mode == "route":
-            if len(self.ratio) != 3 or min(self.ratio) < 0 or sum(self.ratio) <= 0:
-                raise DataError(
-                    f"split ratio {self.ratio} is not three non-negative numbers",
-                    "pass e.g. [0.76, 0.12, 0.12]",
-                )
-        elif not self.val_holdout or not self.test_holdout:
-            raise DataError(
-                f"split mode {self.mode} needs val_holdout and test_holdout",
-                "name the held-out towns (e.g. town03) or weather ids for val and for test",
-            )
-
-
-def split_routes(routes: list[RouteInfo], spec: SplitSpec) -> dict[str, list[RouteInfo]]:
+def split_routes(routes: list[RouteInfo], spec: SplitConfig) -> dict[str, list[RouteInfo]]:
     """Assign every route to exactly one split; refuse a split left without routes."""
     routes = sorted(routes, key=lambda r: r.name)
     if spec.mode == "route":
@@ -65,13 +36,8 @@ def split_routes(routes: list[RouteInfo], spec: SplitSpec) -> dict[str, list[Rou
         }
     else:
         key = (lambda r: r.town) if spec.mode == "town" else (lambda r: r.weather)
-        val = {_norm(v, spec.mode) for v in spec.val_holdout}
-        test = {_norm(v, spec.mode) for v in spec.test_holdout}
-        if val & test:
-            raise DataError(
-                f"{sorted(val & test)} held out for both val and test",
-                "hold each out for one split only",
-            )
+        val = {holdout_key(v, spec.mode) for v in spec.val_holdout}
+        test = {holdout_key(v, spec.mode) for v in spec.test_holdout}
         out = {
             "train": [r for r in routes if key(r) not in val | test],
             "val": [r for r in routes if key(r) in val],
@@ -96,7 +62,9 @@ def split_routes(routes: list[RouteInfo], spec: SplitSpec) -> dict[str, list[Rou
     return out
 
 
-def _norm(value, mode: str):
+def holdout_key(value, mode: str):
+    """A held-out town (``town03``, from ``3`` too) or weather id as the routes carry it;
+    ``ValueError`` when it is neither."""
     if mode == "weather":
         return int(value)
     text = str(value).lower()

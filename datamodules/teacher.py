@@ -21,7 +21,7 @@ def read_teacher(path: Path) -> dict[str, np.ndarray]:
         raise DataError(
             "teacher export not found",
             "train the sim_state teacher and run python -m lit_modules.export_teacher, "
-            "then pass its file as data.teacher_file",
+            "then pass its file as data.config.teacher.file",
             path,
         )
     table = pq.read_table(path, columns=["sample_id", "waypoints"])

@@ -3,8 +3,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import torch
 import yaml
@@ -53,9 +55,12 @@ def load_module(path: Path | str, map_location: str = "cpu") -> tuple[LadderModu
     return module.to(map_location), entry
 
 
-def run_datamodule(run_config: str | dict | None, **overrides) -> LMDriveDataModule:
-    """The DataModule a run trained on; images are read only if its model looks at them."""
+def run_datamodule(
+    run_config: str | dict | None, overrides: Mapping[str, Any] | None = None
+) -> LMDriveDataModule:
+    """The DataModule a run trained on, with ``overrides`` (dotted ``data.config`` field
+    paths; ``None`` values keep the run's); images are read only if its model looks at them."""
     cfg = yaml.safe_load(run_config) if isinstance(run_config, str) else (run_config or {})
     interface = run_model_section(cfg).get("interface")
     images = get_interface(interface).looks_at_cameras if interface is not None else None
-    return LMDriveDataModule.from_run_config(cfg, images=images, **overrides)
+    return LMDriveDataModule.from_run_config(cfg, {"images": images, **(overrides or {})})

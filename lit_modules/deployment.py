@@ -8,7 +8,7 @@ from pathlib import Path
 import torch
 import yaml
 
-from datamodules.lmdrive.conventions import VIEWS
+from datamodules.config import run_data_config
 from datamodules.samples import build_inputs
 from lit_modules.checkpoint import load_module
 from lit_modules.config import ConfigError
@@ -30,7 +30,7 @@ class DeployedModel:
         self.checkpoint = Path(checkpoint)
         run = self.module.run_config
         self.run_config = yaml.safe_load(run) if isinstance(run, str) else (run or {})
-        self.views = tuple(self.run_config.get("data", {}).get("views", VIEWS))
+        self.views = run_data_config(self.run_config).views
         self.history = cfg.encoder.history
         self.image_size = tuple(cfg.encoder.image_size)
         self.seed = int(self.run_config.get("seed_everything", 0))

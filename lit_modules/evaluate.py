@@ -22,6 +22,7 @@ import pyarrow.parquet as pq
 import torch
 import yaml
 
+from datamodules.config import run_data_config
 from datamodules.constants import CYCLIST, HIGH_RELEVANCE, NEAR_M, PEDESTRIAN, ActorColumn, T
 from datamodules.errors import command
 from datamodules.files import atomic_write, atomic_write_text
@@ -49,11 +50,12 @@ from lit_modules.records import (
 def _module_from_config(path: Path) -> tuple[LadderModule, dict]:
     cfg = yaml.safe_load(path.read_text())
     m = dict(run_model_section(cfg))
+    data = run_data_config(cfg)
     m["encoder"] = {
         **m.get("encoder", {}),
-        "image_size": tuple(cfg["data"]["image_size"]),
-        "history": cfg["data"]["history"],
-        "views": len(cfg["data"]["views"]),
+        "image_size": data.image_size,
+        "history": data.history,
+        "views": len(data.views),
     }
     optimisation = {k: v for k, v in cfg["model"].items() if k in OPTIMISATION_KEYS}
     module = LadderModule(ModelConfig.from_dict(m), **optimisation)
@@ -154,7 +156,7 @@ def evaluate(
             f"{target} exists: the test split of {cfg.config_id} seed {seed} was already evaluated; "
             "the protocol evaluates it once (pass --force to replace it)"
         )
-    dm = run_datamodule(run_cfg, root=data_root, eval_batch_size=batch_size)
+    dm = run_datamodule(run_cfg, {"root": data_root, "loader.eval_batch_size": batch_size})
     dm.prepare_data()  # labels and frame cache of another --data-root, when missing
     dm.setup("test")
     tags = split_tags(dm.datasets[split])

@@ -10,16 +10,27 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 import torch
 
+from datamodules.datamodule import LMDriveDataModule
 from datamodules.errors import command
 from lit_modules.checkpoint import load_module, run_datamodule
 from lit_modules.config import ConfigError
 from lit_modules.presets import ALL, TEACHER_CONFIG
+
+
+def teacher_datamodule(
+    run_config: str | dict | None, data_root: str | None = None, batch_size: int | None = None
+) -> LMDriveDataModule:
+    """The teacher run's DataModule with the training sample rule on every split, so that
+    the export covers every training sample."""
+    dm = run_datamodule(run_config, {"root": data_root, "loader.eval_batch_size": batch_size})
+    return LMDriveDataModule(replace(dm.config, eval_sample_interval=dm.config.sample_interval))
 
 
 @torch.no_grad()
@@ -33,9 +44,7 @@ def export(
             f"{ckpt} holds {module.cfg.config_id!r} ({module.cfg.interface}); the teacher is "
             f"the {teacher.id} configuration"
         )
-    dm = run_datamodule(entry.get("run_config"), root=data_root, eval_batch_size=batch_size)
-    # The teacher covers every training sample: export with the training sample rule.
-    dm.eval_sample_interval = dm.sample_interval
+    dm = teacher_datamodule(entry.get("run_config"), data_root, batch_size)
     dm.prepare_data()
     dm.setup("fit")
     ids, split_col, wps = [], [], []

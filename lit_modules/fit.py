@@ -71,12 +71,15 @@ class LadderCLI(LightningCLI):
 
     def add_arguments_to_parser(self, parser) -> None:
         parser.add_class_arguments(RunOptions, "run")
-        enc = "model.config.encoder"
-        parser.link_arguments("data.image_size", f"{enc}.image_size", apply_on="parse")
-        parser.link_arguments("data.history", f"{enc}.history", apply_on="parse")
-        parser.link_arguments("data.views", f"{enc}.views", compute_fn=len, apply_on="parse")
+        enc, data = "model.config.encoder", "data.config"
+        parser.link_arguments(f"{data}.image_size", f"{enc}.image_size", apply_on="parse")
+        parser.link_arguments(f"{data}.history", f"{enc}.history", apply_on="parse")
+        parser.link_arguments(f"{data}.views", f"{enc}.views", compute_fn=len, apply_on="parse")
         parser.link_arguments(
-            "model.config.interface", "data.images", compute_fn=looks_at_cameras, apply_on="parse"
+            "model.config.interface",
+            f"{data}.images",
+            compute_fn=looks_at_cameras,
+            apply_on="parse",
         )
 
     def before_instantiate_classes(self) -> None:
@@ -221,7 +224,7 @@ def main(args: list[str] | None = None) -> int:
         )
     model.run_config = cli.parser.dump(cli.config, format="yaml", skip_none=False)
     encoder = getattr(model.model, "encoder", None)
-    if dm.frozen_features and encoder is not None:
+    if dm.config.cache.frozen_features and encoder is not None:
         # The frozen stages' output, computed once per frame before training reads it.
         dm.prepare_data()
         dm.setup("fit")

@@ -1,4 +1,4 @@
-"""Building the frozen-feature cache a fit trains on (``data.frozen_features``).
+"""Building the frozen-feature cache a fit trains on (``data.config.cache.frozen_features``).
 
 The encoder's frozen stages (``encoder.frozen_stages``) compute the same output for a frame
 whenever it is read, so a fit computes it once per frame of its training and validation

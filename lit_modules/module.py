@@ -85,25 +85,28 @@ class LadderModule(L.LightningModule):
         dm = getattr(self.trainer, "datamodule", None) if self._trainer is not None else None
         if dm is None:
             return
-        teacher = getattr(dm, "teacher", "none")
+        data = getattr(dm, "config", None)
+        teacher = data.teacher.mode if data is not None else "none"
         if self.cfg.losses.uses_teacher() and teacher == "none":
             raise ConfigError(
                 f"config {self.cfg.config_id!r} has teacher losses (λ_wpd/λ_final/λ_fwdT) but the data "
-                "provides no teacher targets: set data.teacher to valid or shuffled and data.teacher_file "
-                "to the export of python -m lit_modules.export_teacher"
+                "provides no teacher targets: set data.config.teacher.mode to valid or shuffled and "
+                "data.config.teacher.file to the export of python -m lit_modules.export_teacher"
             )
         if not self.cfg.losses.uses_teacher() and teacher != "none":
             raise ConfigError(
-                f"data.teacher={teacher!r} but config {self.cfg.config_id!r} has no teacher loss; "
-                "set data.teacher to none or use a teacher-aligned configuration"
+                f"data.config.teacher.mode={teacher!r} but config {self.cfg.config_id!r} has no "
+                "teacher loss; set data.config.teacher.mode to none or use a teacher-aligned "
+                "configuration"
             )
         if self.cfg.encoder.pretrained_path and stage == "fit":
             # The pretraining routes must be none of the training data's (any split).
             routes = [r.path for ds in getattr(dm, "datasets", {}).values() for r in ds.routes]
             check_disjoint(resolve_weights(self.cfg.encoder.pretrained_path), routes)
-        if not self.cfg.deployable and not getattr(dm, "sidecar_in_eval", True):
+        if not self.cfg.deployable and data is not None and not data.sidecar_in_eval:
             raise ConfigError(
-                f"{self.cfg.interface} reads the actor table at evaluation: set data.sidecar_in_eval=true"
+                f"{self.cfg.interface} reads the actor table at evaluation: "
+                "set data.config.sidecar_in_eval=true"
             )
 
     # --- steps ---------------------------------------------------------------------------

@@ -193,13 +193,11 @@ PRESETS = {
             "root": "data/lmdrive",
             "image_size": [224, 224],
             "history": 3,
-            "batch_size": 128,
-            "num_workers": 8,
-            "pin_memory": True,
             "sample_interval": 1,
             "eval_sample_interval": 1,
             "subset_val_size": 4096,
-            "frozen_features": False,
+            "loader": {"batch_size": 128, "num_workers": 8, "pin_memory": True},
+            "cache": {"frozen_features": False},
         },
         "trainer": {
             "max_steps": 50000,
@@ -242,17 +240,15 @@ PRESETS = {
             "root": "data/quick",
             "image_size": [128, 96],
             "history": 2,
-            "batch_size": 16,
-            # With the frame cache a batch costs ~4 ms to assemble in the training process;
-            # loader workers would only take CPU from the model on a small machine.
-            "num_workers": 0,
-            "pin_memory": False,
             "sample_interval": 2,
             "eval_sample_interval": 10,
             "subset_val_size": 256,
+            # With the frame cache a batch costs ~4 ms to assemble in the training process;
+            # loader workers would only take CPU from the model on a small machine.
+            "loader": {"batch_size": 16, "num_workers": 0, "pin_memory": False},
             # The frozen stages' output read from the frozen-feature cache (lit_modules/
             # frozen_features.py) instead of recomputed at every step.
-            "frozen_features": True,
+            "cache": {"frozen_features": True},
         },
         "trainer": {
             "max_steps": 1200,
@@ -274,7 +270,7 @@ PRESETS = {
 
 
 # The embedded dataset a preset's fit generates where its root holds none (``fit
-# --data.generate_preset``); the paper preset trains on LMDrive's data only.
+# --data.config.generate_preset``); the paper preset trains on LMDrive's data only.
 GENERATED_DATA: dict[str, str] = {"cpu": "quick"}
 
 # Named recipes: partial configs laid over a row's (``fit --config ROW --config RECIPE``,
@@ -287,7 +283,7 @@ RECIPES: dict[str, dict[str, dict]] = {
         "converged": {
             "trainer": {"max_steps": 30000, "max_epochs": -1, "val_check_interval": 1000},
             "model": {"config": {"losses": {"scaled": True}}},
-            "data": {"eval_sample_interval": 2},
+            "data": {"config": {"eval_sample_interval": 2}},
             "run": {
                 "checkpoint_every_n_steps": 1000,
                 "subset_val_every_n_steps": 0,
@@ -312,24 +308,26 @@ def render(config_id: str, preset: str, seed: int = 0) -> dict:
     losses.update(lambdas)
     if not get_interface(interface).trainable:
         losses["wp"] = 0.0  # nothing to train
+    d = p["data"]
     data = {
-        **p["data"],
-        "labels_dir": None,
-        "build_labels": True,
-        "label_workers": 2,
+        "root": d["root"],
         "generate_preset": GENERATED_DATA.get(preset),
-        "split_mode": "route",
-        "split_ratio": [round(r, 6) for r in PAPER_RATIO],
-        "split_seed": 0,
+        "labels": {"dir": None, "build": True, "workers": 2},
+        "splits": {"mode": "route", "ratio": [round(r, 6) for r in PAPER_RATIO], "seed": 0},
+        "image_size": d["image_size"],
         "views": ["front", "left", "right", "rear"],
-        "seed": seed,
-        "teacher": teacher,
-        "teacher_file": f"runs/{preset}/{TEACHER_CONFIG}/{TEACHER_FILE}"
-        if teacher != "none"
-        else None,
+        "history": d["history"],
+        "sample_interval": d["sample_interval"],
+        "eval_sample_interval": d["eval_sample_interval"],
         "sidecar_in_eval": True,
-        "cache": True,
-        "cache_dir": None,
+        "seed": seed,
+        "subset_val_size": d["subset_val_size"],
+        "loader": {**d["loader"]},
+        "teacher": {
+            "mode": teacher,
+            "file": f"runs/{preset}/{TEACHER_CONFIG}/{TEACHER_FILE}" if teacher != "none" else None,
+        },
+        "cache": {"enabled": True, "dir": None, **d["cache"]},
     }
     return {
         "seed_everything": seed,
@@ -362,7 +360,7 @@ def render(config_id: str, preset: str, seed: int = 0) -> dict:
             "warmup_steps": p["recipe"]["warmup_steps"],
             "fused_adamw": True,
         },
-        "data": data,
+        "data": {"config": data},
         "run": {**p["run"], "resume": True},
     }
 

@@ -144,7 +144,10 @@ def run(ckpt: Path, train_samples: int, val_samples: int, batch_size: int) -> di
         raise ConfigError(
             f"{ckpt} holds {module.cfg.config_id!r}, which has no image encoder to probe"
         )
-    dm = run_datamodule(entry.get("run_config"), eval_batch_size=batch_size, batch_size=batch_size)
+    dm = run_datamodule(
+        entry.get("run_config"),
+        {"loader.batch_size": batch_size, "loader.eval_batch_size": batch_size},
+    )
     dm.setup("fit")
     tx, tt = features(module, dm.subset_dataloader("train", train_samples), train_samples)
     vx, vt = features(module, dm.subset_dataloader("val", val_samples), val_samples)

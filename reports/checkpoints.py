@@ -93,7 +93,7 @@ def sample_batch(checkpoint: Path, split: str, n: int) -> dict:
     entry = read_checkpoint(checkpoint)[CHECKPOINT_KEY]
     run_cfg = entry.get("run_config")
     cfg = yaml.safe_load(run_cfg) if isinstance(run_cfg, str) else (run_cfg or {})
-    dm = LMDriveDataModule.from_run_config(cfg, images=True)
+    dm = LMDriveDataModule.from_run_config(cfg, {"images": True})
     dm.setup("test")
     ds = dm.datasets[split]
     picks = np.linspace(0, len(ds) - 1, num=min(n, len(ds))).round().astype(int)

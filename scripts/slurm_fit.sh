@@ -16,6 +16,6 @@ CONFIG="${CONFIG:-configs/paper/ru_sidecar.yaml}"
 DATA="${DATA:?set DATA to the dataset root on the shared filesystem}"
 RUN="${RUN:-runs/paper/$(basename "$CONFIG" .yaml)/seed0}"
 srun .venv/bin/python -m lit_modules.fit --config "$CONFIG" \
-    --data.root "$DATA" --trainer.default_root_dir "$RUN" \
+    --data.config.root "$DATA" --trainer.default_root_dir "$RUN" \
     --trainer.num_nodes "$SLURM_JOB_NUM_NODES" --trainer.devices "$SLURM_NTASKS_PER_NODE" \
     --trainer.strategy ddp "$@"

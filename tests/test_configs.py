@@ -47,7 +47,8 @@ def test_ladder_rows_follow_design_table():
         "dropout": 0.1,
         "slot_layers": 3,
     }
-    assert paper["data"]["image_size"] == [224, 224] and paper["data"]["batch_size"] == 128
+    data = paper["data"]["config"]
+    assert data["image_size"] == [224, 224] and data["loader"]["batch_size"] == 128
     assert (
         paper["model"]["config"]["encoder"]["backbone"] == "convnext_tiny"
         and paper["trainer"]["precision"] == "bf16-mixed"
@@ -94,9 +95,9 @@ def test_cli_builds_models_from_the_configs(config_id, preset, tmp_path):
     )
     assert cli.model.cfg.config_id == config_id
     assert cli.model.cfg.encoder.image_size == tuple(
-        render(config_id, preset)["data"]["image_size"]
+        render(config_id, preset)["data"]["config"]["image_size"]
     )
-    assert cli.model.cfg.encoder.history == render(config_id, preset)["data"]["history"]
+    assert cli.model.cfg.encoder.history == render(config_id, preset)["data"]["config"]["history"]
 
 
 @pytest.mark.parametrize(
@@ -127,8 +128,9 @@ def test_a_recipe_overrides_its_keys_and_keeps_the_rows(tmp_path):
         -1,
         1000,
     )
-    assert c.run.early_stop_patience == 5 and c.data.eval_sample_interval == 2
-    assert c.data.sample_interval == render("ru_sidecar", "cpu")["data"]["sample_interval"]
+    assert c.run.early_stop_patience == 5 and c.data.config.eval_sample_interval == 2
+    rendered = render("ru_sidecar", "cpu")["data"]["config"]
+    assert c.data.config.sample_interval == rendered["sample_interval"]
     losses = vars(c.model.config.losses)
     assert losses == {**render("ru_sidecar", "cpu")["model"]["config"]["losses"], "scaled": True}
 

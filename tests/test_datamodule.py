@@ -11,9 +11,10 @@ import pyarrow.parquet as pq
 import pytest
 import torch
 
+from datamodules.config import DataConfig, LabelConfig, LoaderConfig, SplitConfig, TeacherConfig
 from datamodules.constants import T
 from datamodules.datamodule import LMDriveDataModule
-from datamodules.errors import DataError
+from datamodules.errors import ConfigError, DataError
 from datamodules.samples import INPUT_KEYS, SIDECAR_KEYS, TARGET_KEYS
 from datamodules.sidecar.build import build_labels
 from tests.lmdrive_fixture import labelled_dataset
@@ -24,16 +25,16 @@ def dataset(tmp_path_factory):
     return labelled_dataset(tmp_path_factory.mktemp("lmdrive"))
 
 
-def _dm(root, **kw) -> LMDriveDataModule:
-    args = {
-        "root": str(root),
-        "num_workers": 0,
-        "batch_size": 4,
-        "image_size": (32, 24),
-        "split_ratio": (0.6, 0.2, 0.2),
-    }
-    args.update(kw)
-    dm = LMDriveDataModule(**args)
+SMALL = DataConfig(
+    image_size=(32, 24),
+    splits=SplitConfig(ratio=(0.6, 0.2, 0.2)),
+    loader=LoaderConfig(batch_size=4, num_workers=0),
+)
+
+
+def _dm(root, changes: dict | None = None) -> LMDriveDataModule:
+    """The DataModule of ``SMALL`` on ``root`` with ``changes`` (dotted field paths), set up."""
+    dm = LMDriveDataModule(SMALL.replaced({"root": str(root), **(changes or {})}))
     dm.setup("fit")
     return dm
 
@@ -43,21 +44,26 @@ def _split_routes(dm) -> dict[str, set[str]]:
 
 
 def test_splits_are_route_disjoint_and_seeded(dataset):
-    a = _split_routes(_dm(dataset, split_seed=1))
+    a = _split_routes(_dm(dataset, {"splits.seed": 1}))
     assert {k: len(v) for k, v in a.items()} == {"train": 9, "val": 3, "test": 3}
     assert (
         not (a["train"] & a["val"]) and not (a["train"] & a["test"]) and not (a["val"] & a["test"])
     )
     assert len(a["train"] | a["val"] | a["test"]) == 15
-    assert _split_routes(_dm(dataset, split_seed=1)) == a
-    assert _split_routes(_dm(dataset, split_seed=2)) != a
+    assert _split_routes(_dm(dataset, {"splits.seed": 1})) == a
+    assert _split_routes(_dm(dataset, {"splits.seed": 2})) != a
 
 
 def test_town_and_weather_held_out(dataset):
-    dm = _dm(dataset, split_mode="town", val_holdout=["town02"], test_holdout=["05"])
+    dm = _dm(
+        dataset,
+        {"splits.mode": "town", "splits.val_holdout": ["town02"], "splits.test_holdout": ["05"]},
+    )
     towns = {s: {r.info.town for r in ds.routes} for s, ds in dm.datasets.items()}
     assert towns == {"train": {"town01", "town03", "town04"}, "val": {"town02"}, "test": {"town05"}}
-    dm = _dm(dataset, split_mode="weather", val_holdout=[1], test_holdout=[3])
+    dm = _dm(
+        dataset, {"splits.mode": "weather", "splits.val_holdout": [1], "splits.test_holdout": [3]}
+    )
     weathers = {s: {r.info.weather for r in ds.routes} for s, ds in dm.datasets.items()}
     assert weathers == {"train": {0, 2}, "val": {1}, "test": {3}}
 
@@ -99,13 +105,13 @@ def test_batch_contract_and_inputs_carry_no_sidecar(dataset):
 
 
 def test_sample_interval_history_and_order(dataset):
-    dm = _dm(dataset, sample_interval=4)
+    dm = _dm(dataset, {"sample_interval": 4})
     frames = sorted({ref.frame for ref in dm.datasets["train"].refs})
     assert frames[0] == 10 and all((f - 10) % 4 == 0 for f in frames)
     ids = lambda d: next(iter(d.train_dataloader()))["meta"]["sample_id"]  # noqa: E731
-    assert ids(_dm(dataset, seed=5)) == ids(_dm(dataset, seed=5))
-    assert ids(_dm(dataset, seed=5)) != ids(_dm(dataset, seed=6))
-    sub = _dm(dataset, subset_val_size=7).subset_val_dataloader()
+    assert ids(_dm(dataset, {"seed": 5})) == ids(_dm(dataset, {"seed": 5}))
+    assert ids(_dm(dataset, {"seed": 5})) != ids(_dm(dataset, {"seed": 6}))
+    sub = _dm(dataset, {"subset_val_size": 7}).subset_val_dataloader()
     assert len(sub.dataset) == 7
 
 
@@ -124,39 +130,54 @@ def _teacher(dataset, tmp_path):
 
 def test_teacher_valid_and_shuffled(dataset, tmp_path):
     path, wps = _teacher(dataset, tmp_path)
-    dm = _dm(dataset, teacher="valid", teacher_file=str(path))
+    dm = _dm(dataset, {"teacher.mode": "valid", "teacher.file": str(path)})
     ds = dm.datasets["train"]
     for i in range(0, len(ds), 17):
         s = ds[i]
         np.testing.assert_array_equal(
             s["teacher"]["teacher_waypoints"].numpy(), wps[s["meta"]["sample_id"]]
         )
-    shuffled = _dm(dataset, teacher="shuffled", teacher_file=str(path)).datasets["train"].teacher
+    shuffled = (
+        _dm(dataset, {"teacher.mode": "shuffled", "teacher.file": str(path)})
+        .datasets["train"]
+        .teacher
+    )
     got = [float(shuffled[s][0, 0]) for s in wps]
     own = [float(w[0, 0]) for w in wps.values()]
     assert sorted(got) == sorted(own) and all(g != o for g, o in zip(got, own, strict=True))
-    again = _dm(dataset, teacher="shuffled", teacher_file=str(path)).datasets["train"].teacher
+    again = (
+        _dm(dataset, {"teacher.mode": "shuffled", "teacher.file": str(path)})
+        .datasets["train"]
+        .teacher
+    )
     assert all(np.array_equal(again[s], shuffled[s]) for s in wps)
 
 
 def test_teacher_errors_at_setup(dataset, tmp_path):
-    with pytest.raises(DataError, match="needs a teacher export"):
-        LMDriveDataModule(root=str(dataset), teacher="valid")
+    with pytest.raises(ConfigError, match=r"teacher\.mode 'valid' needs a teacher export"):
+        LMDriveDataModule(DataConfig(root=str(dataset), teacher=TeacherConfig(mode="valid")))
     with pytest.raises(DataError, match="teacher export not found"):
-        _dm(dataset, teacher="valid", teacher_file=str(tmp_path / "none.parquet"))
+        _dm(dataset, {"teacher.mode": "valid", "teacher.file": str(tmp_path / "none.parquet")})
     path = tmp_path / "partial.parquet"
     pq.write_table(pa.table({"sample_id": ["x/0001"], "waypoints": [[0.0] * (2 * T)]}), path)
     with pytest.raises(DataError, match="lacks"):
-        _dm(dataset, teacher="valid", teacher_file=str(path))
+        _dm(dataset, {"teacher.mode": "valid", "teacher.file": str(path)})
 
 
 def test_empty_split_and_ratio_errors(dataset, tmp_path):
     with pytest.raises(DataError, match="val split has no routes"):
-        _dm(dataset, split_ratio=(0.98, 0.01, 0.01))
-    with pytest.raises(DataError, match="needs val_holdout"):
-        _dm(dataset, split_mode="town")
+        _dm(dataset, {"splits.ratio": (0.98, 0.01, 0.01)})
+    with pytest.raises(ConfigError, match=r"needs splits\.val_holdout"):
+        _dm(dataset, {"splits.mode": "town"})
     with pytest.raises(DataError, match="test split has no routes"):
-        _dm(dataset, split_mode="town", val_holdout=["town01"], test_holdout=["town09"])
+        _dm(
+            dataset,
+            {
+                "splits.mode": "town",
+                "splits.val_holdout": ["town01"],
+                "splits.test_holdout": ["town09"],
+            },
+        )
     empty = tmp_path / "empty"
     empty.mkdir()
     with pytest.raises(DataError, match="no routes found"):
@@ -187,11 +208,13 @@ def test_stale_and_foreign_labels_are_refused_then_rebuilt(dataset, tmp_path):
     assert summary["status"] == {"rebuilt": 2, "skipped": 13}
     _dm(root)
     dm = LMDriveDataModule(
-        root=str(root),
-        num_workers=0,
-        image_size=(32, 24),
-        split_ratio=(0.6, 0.2, 0.2),
-        build_labels=True,
+        DataConfig(
+            root=str(root),
+            labels=LabelConfig(build=True),
+            splits=SplitConfig(ratio=(0.6, 0.2, 0.2)),
+            image_size=(32, 24),
+            loader=LoaderConfig(num_workers=0),
+        )
     )
     dm.prepare_data()
     dm.setup()
@@ -212,7 +235,7 @@ def test_broken_records_skip_the_route_and_name_it(dataset, tmp_path):
         "actors_data/0003.json" in failed[routes[1].name]
         and "malformed JSON" in failed[routes[1].name]
     )
-    dm = _dm(root, split_ratio=(0.62, 0.2, 0.2))
+    dm = _dm(root, {"splits.ratio": (0.62, 0.2, 0.2)})
     assert set(dm.report["routes_without_labels"]) == {routes[0].name, routes[1].name}
     assert sum(v["routes"] for v in dm.report["splits"].values()) == 13
 
@@ -224,7 +247,7 @@ def test_corrupt_jpegs_are_skipped_or_named(dataset, tmp_path):
     truncated.write_bytes(truncated.read_bytes()[:100])
     summary = build_labels(root, progress=False, force=True)
     assert str(truncated) in summary["bad_images"]
-    dm = _dm(root, split_ratio=(1.0, 0.0, 0.0))
+    dm = _dm(root, {"splits.ratio": (1.0, 0.0, 0.0)})
     ds = dm.datasets["train"]
     # Frame 20 is the current or a history frame of samples 20, 25 and 30.
     assert dm.report["splits"]["train"]["skipped_bad_images"] == 3
@@ -246,7 +269,7 @@ def test_camera_free_batches_read_no_image(dataset, tmp_path):
     a = next(iter(seeing.train_dataloader()))
     for jpeg in root.rglob("*.jpg"):  # labels are built: nothing may read an image now
         jpeg.unlink()
-    blind = _dm(root, images=False)
+    blind = _dm(root, {"images": False})
     b = next(iter(blind.train_dataloader()))
     assert a["meta"]["sample_id"] == b["meta"]["sample_id"]
     images = b["inputs"]["images"]

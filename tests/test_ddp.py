@@ -20,8 +20,9 @@ def test_two_process_ddp_fit_shards_the_data(tmp_path):
     run, probe = tmp_path / "run", tmp_path / "probe"
     callback = {"class_path": "tests.ddp_probe.RecordSamples", "init_args": {"out": str(probe)}}
     cmd = [sys.executable, "-m", "lit_modules.fit", "--config", "configs/cpu/plain_wp.yaml"]
-    cmd += [*FIT_SMALL, "--data.root", str(data), "--trainer.default_root_dir", str(run)]
-    cmd += ["--data.sample_interval", "4", "--data.batch_size", "5", "--trainer.max_epochs", "1"]
+    cmd += [*FIT_SMALL, "--data.config.root", str(data), "--trainer.default_root_dir", str(run)]
+    cmd += ["--data.config.sample_interval", "4", "--data.config.loader.batch_size", "5"]
+    cmd += ["--trainer.max_epochs", "1"]
     cmd += ["--trainer.max_steps", "-1", "--trainer.val_check_interval", "3"]
     cmd += ["--run.subset_val_every_n_steps", "2", "--run.checkpoint_every_n_steps", "3"]
     cmd += ["--trainer.accelerator", "cpu", "--trainer.devices", "2", "--trainer.strategy", "ddp"]
@@ -31,16 +32,19 @@ def test_two_process_ddp_fit_shards_the_data(tmp_path):
     ranks = [json.loads((probe / f"rank{r}.json").read_text()) for r in (0, 1)]
     assert [r["world_size"] for r in ranks] == [2, 2]
 
+    from datamodules.config import DataConfig, LoaderConfig, SplitConfig
     from datamodules.datamodule import LMDriveDataModule
 
     dm = LMDriveDataModule(
-        root=str(data),
-        image_size=(64, 48),
-        split_ratio=(0.6, 0.2, 0.2),
-        sample_interval=4,
-        eval_sample_interval=3,
-        history=2,
-        num_workers=0,
+        DataConfig(
+            root=str(data),
+            splits=SplitConfig(ratio=(0.6, 0.2, 0.2)),
+            image_size=(64, 48),
+            history=2,
+            sample_interval=4,
+            eval_sample_interval=3,
+            loader=LoaderConfig(num_workers=0),
+        )
     )
     dm.setup("fit")
     train = {dm.datasets["train"].sample_id(i) for i in range(len(dm.datasets["train"]))}

@@ -21,6 +21,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from datamodules.config import DataConfig, LoaderConfig, SplitConfig
 from datamodules.datamodule import LMDriveDataModule
 from datamodules.dataset import history_frames
 from datamodules.errors import EXIT_TERMINATED, DataError
@@ -38,8 +39,14 @@ def dataset(tmp_path_factory):
     return labelled_dataset(tmp_path_factory.mktemp("faultdata"), n=10)
 
 
-def _dm(root, **kw) -> LMDriveDataModule:
-    dm = LMDriveDataModule(root=str(root), num_workers=0, batch_size=4, image_size=(32, 24), **kw)
+def _dm(root, splits: SplitConfig) -> LMDriveDataModule:
+    config = DataConfig(
+        root=str(root),
+        splits=splits,
+        image_size=(32, 24),
+        loader=LoaderConfig(batch_size=4, num_workers=0),
+    )
+    dm = LMDriveDataModule(config)
     dm.setup("fit")
     return dm
 
@@ -51,8 +58,8 @@ def _keys(dm) -> set[tuple[str, int]]:
 def test_five_corrupt_files_are_each_reported_by_path_and_nothing_else_is_lost(dataset, tmp_path):
     """A dataset delivered with four damaged records and images, then a label array damaged
     after the build: each is named by path under its rule, and only what needs it is lost."""
-    split = {"split_ratio": (1.0, 0.0, 0.0)}
-    before = _keys(_dm(dataset, **split))
+    split = SplitConfig(ratio=(1.0, 0.0, 0.0))
+    before = _keys(_dm(dataset, split))
     root = tmp_path / "copy"
     shutil.copytree(dataset, root, ignore=shutil.ignore_patterns(LABEL_DIR, "labels_summary.json"))
     rng = random.Random(5)
@@ -83,11 +90,11 @@ def test_five_corrupt_files_are_each_reported_by_path_and_nothing_else_is_lost(d
     array = rng.choice(sorted(label_dir(routes[4]).glob("*.npy")))
     array.write_bytes(b"\x93NUMPY" + os.urandom(40))
     with pytest.raises(DataError) as info:
-        _dm(root, **split)
+        _dm(root, split)
     assert str(array) in str(info.value) and "build-labels" in str(info.value)
     assert build_labels(root, progress=False)["status"].get("rebuilt") == 1
 
-    dm = _dm(root, **split)
+    dm = _dm(root, split)
     assert set(dm.report["routes_without_labels"]) == left_out
     after = _keys(dm)
     assert after <= before
@@ -95,7 +102,7 @@ def test_five_corrupt_files_are_each_reported_by_path_and_nothing_else_is_lost(d
     needs_bad = {
         (name, t)
         for name, t in before
-        if any((name, f) in bad for f in history_frames(t, dm.history))
+        if any((name, f) in bad for f in history_frames(t, dm.config.history))
     }
     assert needs_bad  # the damaged images were in use
     assert before - after == {k for k in before if k[0] in left_out} | needs_bad

@@ -17,6 +17,7 @@ import pytest
 import torch
 import yaml
 
+from datamodules.config import DataConfig, LoaderConfig, SplitConfig
 from datamodules.datamodule import LMDriveDataModule
 from datamodules.errors import EXIT_TERMINATED
 from lit_modules import export_teacher, fit
@@ -40,7 +41,7 @@ def _fit(config_id: str, root, run_dir, steps: int, *extra: str) -> int:
         [
             "--config",
             str(config_path(config_id, "cpu")),
-            "--data.root",
+            "--data.config.root",
             str(root),
             "--trainer.default_root_dir",
             str(run_dir),
@@ -79,7 +80,7 @@ def test_fit_checkpoints_provenance_and_resume(dataset, tmp_path, capsys, monkey
     assert entry["model_config"]["config_id"] == "ru_sidecar"
     run_cfg = yaml.safe_load(entry["run_config"])
     assert (
-        run_cfg["data"]["root"] == str(dataset)
+        run_cfg["data"]["config"]["root"] == str(dataset)
         and run_cfg["model"]["config"]["losses"]["dyn"] == 1.0
     )
     prov = entry["provenance"]
@@ -160,12 +161,13 @@ def _train_seconds(run) -> list[tuple[int, float]]:
 
 def test_checkpoint_round_trip_reproduces_predictions(dataset, tmp_path):
     dm = LMDriveDataModule(
-        root=str(dataset),
-        image_size=(64, 48),
-        history=2,
-        num_workers=0,
-        batch_size=4,
-        split_ratio=(0.6, 0.2, 0.2),
+        DataConfig(
+            root=str(dataset),
+            splits=SplitConfig(ratio=(0.6, 0.2, 0.2)),
+            image_size=(64, 48),
+            history=2,
+            loader=LoaderConfig(batch_size=4, num_workers=0),
+        )
     )
     module = LadderModule(
         ModelConfig(
@@ -216,7 +218,7 @@ def test_build_time_errors(dataset, tmp_path, capsys):
             dataset,
             tmp_path / "c",
             2,
-            "--data.teacher_file",
+            "--data.config.teacher.file",
             str(tmp_path / "none.parquet"),
         )
         == 2
@@ -245,12 +247,24 @@ def test_teacher_export_feeds_teacher_aligned_training(dataset, tmp_path, capsys
     capsys.readouterr()
     assert (
         _fit(
-            "wp_student_teacher", dataset, tmp_path / "student", 3, "--data.teacher_file", str(out)
+            "wp_student_teacher",
+            dataset,
+            tmp_path / "student",
+            3,
+            "--data.config.teacher.file",
+            str(out),
         )
         == 0
     )
     assert (
-        _fit("shuffled_teacher", dataset, tmp_path / "shuffled", 3, "--data.teacher_file", str(out))
+        _fit(
+            "shuffled_teacher",
+            dataset,
+            tmp_path / "shuffled",
+            3,
+            "--data.config.teacher.file",
+            str(out),
+        )
         == 0
     )
     plain = tmp_path / "plain"
@@ -277,10 +291,11 @@ def _fit_process(config_id, root, run, ckpt_every, subset_every, *extra, killer=
     periodic checkpoint every ``ckpt_every``; ``killer`` a callback of ``tests.kill_probe``
     with its init args."""
     cmd = [sys.executable, "-m", "lit_modules.fit", "--config", str(config_path(config_id, "cpu"))]
-    cmd += ["--data.root", str(root), "--trainer.default_root_dir", str(run), *SMALL]
+    cmd += ["--data.config.root", str(root), "--trainer.default_root_dir", str(run), *SMALL]
     cmd += ["--trainer.max_steps", "15", "--trainer.val_check_interval", "5"]
     cmd += ["--run.checkpoint_every_n_steps", str(ckpt_every)]
-    cmd += ["--run.subset_val_every_n_steps", str(subset_every), "--data.sample_interval", "2"]
+    cmd += ["--run.subset_val_every_n_steps", str(subset_every)]
+    cmd += ["--data.config.sample_interval", "2"]
     if killer is not None:
         name, args = killer
         callback = {"class_path": f"tests.kill_probe.{name}", "init_args": args}

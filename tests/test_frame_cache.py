@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import torch
 
+from datamodules.config import DataConfig, LoaderConfig, SplitConfig
 from datamodules.datamodule import LMDriveDataModule
 from datamodules.errors import DataError
 from datamodules.frame_cache import store
@@ -28,20 +29,20 @@ def dataset(tmp_path_factory):
     return labelled_dataset(tmp_path_factory.mktemp("cachedata"), n=10)
 
 
-def _dm(root, **kw) -> LMDriveDataModule:
-    args = {
-        "root": str(root),
-        "num_workers": 0,
-        "batch_size": 4,
-        "image_size": SIZE,
-        "split_ratio": (0.6, 0.2, 0.2),
-        **kw,
-    }
-    return LMDriveDataModule(**args)
+SMALL = DataConfig(
+    image_size=SIZE,
+    splits=SplitConfig(ratio=(0.6, 0.2, 0.2)),
+    loader=LoaderConfig(batch_size=4, num_workers=0),
+)
 
 
-def _ready(root, **kw) -> LMDriveDataModule:
-    dm = _dm(root, cache=True, **kw)
+def _dm(root, changes: dict | None = None) -> LMDriveDataModule:
+    """The DataModule of ``SMALL`` on ``root`` with ``changes`` (dotted field paths)."""
+    return LMDriveDataModule(SMALL.replaced({"root": str(root), **(changes or {})}))
+
+
+def _ready(root, changes: dict | None = None) -> LMDriveDataModule:
+    dm = _dm(root, {"cache.enabled": True, **(changes or {})})
     dm.prepare_data()
     dm.setup("fit")
     return dm
@@ -50,7 +51,7 @@ def _ready(root, **kw) -> LMDriveDataModule:
 def test_cached_batches_equal_decoded_batches(dataset, tmp_path):
     plain = _dm(dataset)
     plain.setup("fit")
-    cached = _ready(dataset, cache_dir=str(tmp_path / "cache"))
+    cached = _ready(dataset, {"cache.dir": str(tmp_path / "cache")})
     assert not list(dataset.glob("*/frame_cache"))  # --cache-dir keeps the routes untouched
     for a, b in zip(plain.train_dataloader(), cached.train_dataloader(), strict=True):
         assert a["meta"]["sample_id"] == b["meta"]["sample_id"]
@@ -79,7 +80,7 @@ def test_missing_stale_and_foreign_caches(dataset, tmp_path):
     root = tmp_path / "copy"
     shutil.copytree(dataset, root)
     with pytest.raises(DataError, match="frame cache is not usable: 10 missing") as info:
-        _dm(root, cache=True).setup("fit")
+        _dm(root, {"cache.enabled": True}).setup("fit")
     assert f"python -m datamodules cache {root} --image-size 32x24" in str(info.value)
     key = CacheKey(SIZE)
     first = build_frame_cache(root, key, progress=False)
@@ -94,7 +95,7 @@ def test_missing_stale_and_foreign_caches(dataset, tmp_path):
     other.write_text(json.dumps({**json.loads(other.read_text()), "fingerprint": "f" * 16}))
     assert [cache_status(r, key) for r in routes[:3]] == ["stale", "foreign", "ok"]
     with pytest.raises(DataError, match=r"1 foreign .*; 1 stale"):
-        _dm(root, cache=True).setup("fit")
+        _dm(root, {"cache.enabled": True}).setup("fit")
     # The DataModule rebuilds what is not up to date, and only that, on demand.
     _ready(root)
     assert [cache_status(r, key) for r in routes[:3]] == ["ok"] * 3
@@ -118,7 +119,7 @@ def test_bad_frames_are_named_and_their_samples_left_out(dataset, tmp_path):
     frames = RouteFrames(cache_dir(route, CacheKey(SIZE)))
     assert not frames.frame_ok[35] and frames.frame_ok.sum() == 44
     assert not frames.frames[35].any()
-    dm = _ready(root, split_ratio=(1.0, 0.0, 0.0))
+    dm = _ready(root, {"splits.ratio": (1.0, 0.0, 0.0)})
     ds = dm.datasets["train"]
     # Frame 35 is the current or a history frame of samples 35, 40 and 45; of these only 35
     # is a sample of the 45-frame route (40 has no valid waypoint left).

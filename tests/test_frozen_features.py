@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 import torch
 
+from datamodules.config import CacheConfig, DataConfig, LoaderConfig, SplitConfig
 from datamodules.datamodule import LMDriveDataModule
-from datamodules.errors import DataError
+from datamodules.errors import ConfigError, DataError
 from datamodules.frame_cache.features import features_dir, features_status
 from datamodules.frame_cache.store import cache_dir
 from lit_modules import fit
@@ -33,15 +34,15 @@ def dataset(tmp_path_factory):
 
 def _datamodule(root) -> LMDriveDataModule:
     dm = LMDriveDataModule(
-        root=str(root),
-        image_size=SIZE,
-        history=2,
-        num_workers=0,
-        batch_size=4,
-        split_ratio=(0.6, 0.2, 0.2),
-        sample_interval=3,
-        cache=True,
-        frozen_features=True,
+        DataConfig(
+            root=str(root),
+            splits=SplitConfig(ratio=(0.6, 0.2, 0.2)),
+            image_size=SIZE,
+            history=2,
+            sample_interval=3,
+            loader=LoaderConfig(batch_size=4, num_workers=0),
+            cache=CacheConfig(enabled=True, frozen_features=True),
+        )
     )
     dm.prepare_data()
     dm.setup("fit")
@@ -113,11 +114,10 @@ def test_shards_are_keyed_by_the_frozen_tensors_and_a_missing_one_is_named(datas
 
 
 def test_frozen_features_need_the_frame_cache_and_a_splittable_backbone(dataset):
-    with pytest.raises(DataError, match="frame cache"):
-        LMDriveDataModule(root=str(dataset), image_size=SIZE, frozen_features=True, cache=False)
+    with pytest.raises(ConfigError, match="frame cache"):
+        CacheConfig(enabled=False, frozen_features=True)
     module = _module()
     cfg = replace(module.cfg.encoder, backbone="resnet18", frozen_stages=2)
-    from lit_modules.config import ConfigError
     from lit_modules.encoder import ImageEncoder
 
     with pytest.raises(ConfigError, match="MobileNet or EfficientNet"):
@@ -126,7 +126,7 @@ def test_frozen_features_need_the_frame_cache_and_a_splittable_backbone(dataset)
 
 def test_a_fit_builds_and_trains_on_the_frozen_features(dataset, tmp_path, capsys):
     run = tmp_path / "run"
-    args = ["--config", str(config_path("plain_wp", "cpu")), "--data.root", str(dataset)]
+    args = ["--config", str(config_path("plain_wp", "cpu")), "--data.config.root", str(dataset)]
     args += ["--trainer.default_root_dir", str(run), "--trainer.max_steps", "2"]
     args += ["--trainer.val_check_interval", "2", "--run.subset_val_every_n_steps", "0"]
     assert fit.main([*args, *FIT_SMALL]) == 0

@@ -209,7 +209,8 @@ def test_teacher_export_equals_the_teachers_own_predictions(ladder):
     import torch
 
     from datamodules.samples import collate
-    from lit_modules.checkpoint import load_module, run_datamodule
+    from lit_modules.checkpoint import load_module
+    from lit_modules.export_teacher import teacher_datamodule
 
     _, out, rc = ladder
     assert rc == 0
@@ -220,8 +221,7 @@ def test_teacher_export_equals_the_teachers_own_predictions(ladder):
     }
     assert set(table["split"]) == {"train", "val", "test"}
     module, entry = load_module(out / "runs" / "sim_state" / "seed0" / "checkpoints" / "best.ckpt")
-    dm = run_datamodule(entry["run_config"])
-    dm.eval_sample_interval = dm.sample_interval
+    dm = teacher_datamodule(entry["run_config"])
     dm.setup("fit")
     ds = dm.datasets["train"]
     picks = [0, len(ds) // 2, len(ds) - 1]

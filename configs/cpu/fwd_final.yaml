@@ -47,39 +47,45 @@ model:
   warmup_steps: 0
   fused_adamw: true
 data:
-  root: data/quick
-  image_size:
-  - 128
-  - 96
-  history: 2
-  batch_size: 16
-  num_workers: 0
-  pin_memory: false
-  sample_interval: 2
-  eval_sample_interval: 10
-  subset_val_size: 256
-  frozen_features: true
-  labels_dir: null
-  build_labels: true
-  label_workers: 2
-  generate_preset: quick
-  split_mode: route
-  split_ratio:
-  - 0.759129
-  - 0.120435
-  - 0.120435
-  split_seed: 0
-  views:
-  - front
-  - left
-  - right
-  - rear
-  seed: 0
-  teacher: none
-  teacher_file: null
-  sidecar_in_eval: true
-  cache: true
-  cache_dir: null
+  config:
+    root: data/quick
+    generate_preset: quick
+    labels:
+      dir: null
+      build: true
+      workers: 2
+    splits:
+      mode: route
+      ratio:
+      - 0.759129
+      - 0.120435
+      - 0.120435
+      seed: 0
+    image_size:
+    - 128
+    - 96
+    views:
+    - front
+    - left
+    - right
+    - rear
+    history: 2
+    sample_interval: 2
+    eval_sample_interval: 10
+    sidecar_in_eval: true
+    seed: 0
+    subset_val_size: 256
+    loader:
+      batch_size: 16
+      num_workers: 0
+      pin_memory: false
+    teacher:
+      mode: none
+      file: null
+    cache:
+      enabled: true
+      dir: null
+      frozen_features: true
 run:
   checkpoint_every_n_steps: 400
   subset_val_every_n_steps: 200

@@ -47,39 +47,45 @@ model:
   warmup_steps: 0
   fused_adamw: true
 data:
-  root: data/lmdrive
-  image_size:
-  - 224
-  - 224
-  history: 3
-  batch_size: 128
-  num_workers: 8
-  pin_memory: true
-  sample_interval: 1
-  eval_sample_interval: 1
-  subset_val_size: 4096
-  frozen_features: false
-  labels_dir: null
-  build_labels: true
-  label_workers: 2
-  generate_preset: null
-  split_mode: route
-  split_ratio:
-  - 0.759129
-  - 0.120435
-  - 0.120435
-  split_seed: 0
-  views:
-  - front
-  - left
-  - right
-  - rear
-  seed: 0
-  teacher: none
-  teacher_file: null
-  sidecar_in_eval: true
-  cache: true
-  cache_dir: null
+  config:
+    root: data/lmdrive
+    generate_preset: null
+    labels:
+      dir: null
+      build: true
+      workers: 2
+    splits:
+      mode: route
+      ratio:
+      - 0.759129
+      - 0.120435
+      - 0.120435
+      seed: 0
+    image_size:
+    - 224
+    - 224
+    views:
+    - front
+    - left
+    - right
+    - rear
+    history: 3
+    sample_interval: 1
+    eval_sample_interval: 1
+    sidecar_in_eval: true
+    seed: 0
+    subset_val_size: 4096
+    loader:
+      batch_size: 128
+      num_workers: 8
+      pin_memory: true
+    teacher:
+      mode: none
+      file: null
+    cache:
+      enabled: true
+      dir: null
+      frozen_features: false
 run:
   checkpoint_every_n_steps: 1000
   subset_val_every_n_steps: 1000

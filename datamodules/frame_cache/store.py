@@ -34,7 +34,8 @@ from datamodules.sidecar.generator import (
 CACHE_DIR = "frame_cache"
 FRAMES = "frames.npy"
 SPACE_FIX = (
-    "free space on that disk or build the cache on a larger one (data.cache_dir, --cache-dir)"
+    "free space on that disk or build the cache on a larger one "
+    "(data.config.cache.dir, --cache-dir)"
 )
 FRAME_OK = "frame_ok.npy"
 HEADER = "header.json"

@@ -156,11 +156,12 @@ def split_route_paths(run_config: dict | None, data: Path, split: str) -> list[P
     """The routes of the split a checkpoint's run evaluated (the paper's default split for
     references driven alone)."""
     if run_config is not None:
-        dm = run_datamodule(run_config, root=str(data))
+        dm = run_datamodule(run_config, {"root": str(data)})
     else:
+        from datamodules.config import DataConfig
         from datamodules.datamodule import LMDriveDataModule
 
-        dm = LMDriveDataModule(root=str(data), images=False)
+        dm = LMDriveDataModule(DataConfig(root=str(data), images=False))
     dm.prepare_data()
     dm.setup("test")
     if split not in dm.datasets:

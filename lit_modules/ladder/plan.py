@@ -112,21 +112,21 @@ class Plan:
             "--config",
             str(config_path(cid, self.preset)),
             *(["--config", str(recipe_path(self.recipe, self.preset))] if self.recipe else []),
-            "--data.root",
+            "--data.config.root",
             str(self.data),
             "--trainer.default_root_dir",
             str(self.run_dir(cid, seed)),
             "--seed_everything",
             str(seed),
-            "--data.seed",
+            "--data.config.seed",
             str(seed),
         ]
         if self.generate:
-            cmd += ["--data.generate_preset", self.generate]
+            cmd += ["--data.config.generate_preset", self.generate]
         if self.resources.devices:
             cmd += ["--trainer.devices", str(self.resources.devices)]
         if needs_teacher(cid):
-            cmd += ["--data.teacher_file", str(self.teacher_file)]
+            cmd += ["--data.config.teacher.file", str(self.teacher_file)]
         return [*cmd, *self.fit_args]
 
     def _evaluate_command(self, ckpt: str | None, reference_config: Path | None) -> list[str]:

@@ -8,7 +8,8 @@ model:
     losses:
       scaled: true
 data:
-  eval_sample_interval: 2
+  config:
+    eval_sample_interval: 2
 run:
   checkpoint_every_n_steps: 1000
   subset_val_every_n_steps: 0
