@@ -9,10 +9,12 @@ from pathlib import Path
 
 import pytest
 
+TESTS = Path(__file__).resolve().parent
+
 # What puts a test in a tier: the whole small ladder, a cluster, several processes or a
 # browser (system); a generated or hand-made dataset, a simulated town or route
-# (integration); nothing of the kind (unit).
-SYSTEM_FILES = {"test_ddp.py", "test_ray.py", "test_faults.py"}
+# (integration); nothing of the kind (unit). Files are named by their path under tests/.
+SYSTEM_FILES = {"lit_modules/test_ddp.py", "datamodules/test_ray.py", "project/test_faults.py"}
 SYSTEM_FIXTURES = {"ladder", "local_ray"}
 INTEGRATION_FIXTURES = {
     "tiny_dataset",
@@ -37,25 +39,34 @@ SYSTEM_TESTS = {
     "test_a_second_command_on_a_dataset_waits_for_the_first_and_names_it",
 }
 INTEGRATION_FILES = {
-    "test_sim_errors.py",
-    "test_drive.py",
-    "test_published_results.py",
-    "test_inspect_and_labels_cli.py",
+    "datamodules/sim/test_sim_errors.py",
+    "lit_modules/drive/test_drive.py",
+    "project/test_published_results.py",
+    "datamodules/test_inspect_and_labels_cli.py",
 }
 INTEGRATION_TESTS = {"test_a_few_steps_drive_the_waypoint_loss_down"}
 
 
+def file_under_tests(item) -> str:
+    """The test's file by its path under tests/ (``lit_modules/test_ddp.py``)."""
+    path = Path(item.path).resolve()
+    return path.relative_to(TESTS).as_posix() if path.is_relative_to(TESTS) else path.name
+
+
 def tier(item) -> str:
     names = set(getattr(item, "fixturenames", ()))
-    test = item.name.split("[")[0]
-    if item.path.name in SYSTEM_FILES or names & SYSTEM_FIXTURES or test in SYSTEM_TESTS:
+    test, file = item.name.split("[")[0], file_under_tests(item)
+    if file in SYSTEM_FILES or names & SYSTEM_FIXTURES or test in SYSTEM_TESTS:
         return "system"
-    if names & INTEGRATION_FIXTURES or item.path.name in INTEGRATION_FILES:
+    if names & INTEGRATION_FIXTURES or file in INTEGRATION_FILES:
         return "integration"
     return "integration" if test in INTEGRATION_TESTS else "unit"
 
 
 def pytest_collection_modifyitems(config, items) -> None:
+    missing = sorted(f for f in SYSTEM_FILES | INTEGRATION_FILES if not (TESTS / f).is_file())
+    if missing:
+        raise pytest.UsageError(f"tests/conftest.py names test files that do not exist: {missing}")
     for item in items:
         item.add_marker(tier(item))
 
@@ -172,7 +183,7 @@ def run_ladder(root, out) -> int:
 @pytest.fixture(scope="session")
 def ladder(tmp_path_factory):
     """A small ladder run (4 configs x 2 seeds, 3 steps each) on a hand-made dataset."""
-    from tests.lmdrive_fixture import labelled_dataset
+    from tests.support.lmdrive_fixture import labelled_dataset
 
     root = labelled_dataset(tmp_path_factory.mktemp("ladderdata"), n=10)
     out = tmp_path_factory.mktemp("ladder")

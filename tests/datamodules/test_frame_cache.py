@@ -19,7 +19,7 @@ from datamodules.frame_cache import store
 from datamodules.frame_cache.build import build_frame_cache
 from datamodules.frame_cache.store import CacheKey, RouteFrames, cache_dir, cache_status
 from datamodules.lmdrive.reader import Route, list_routes
-from tests.lmdrive_fixture import labelled_dataset, mixed_route, write_route
+from tests.support.lmdrive_fixture import labelled_dataset, mixed_route, write_route
 
 SIZE = (32, 24)
 

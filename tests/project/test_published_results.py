@@ -14,7 +14,7 @@ from lit_modules.records import records_name
 from reports.analysis import analyze
 from reports.build import build_report
 
-PUBLISHED = Path(__file__).resolve().parent.parent / "results" / "mini-cpu"
+PUBLISHED = Path(__file__).resolve().parents[2] / "results" / "mini-cpu"
 SUBSET = ("plain_wp", "ego_status", "sim_state", "wp_student", "ru_sidecar")
 
 

@@ -10,15 +10,18 @@ from pathlib import Path
 
 from lit_modules.checkpoint import load_module
 from tests.conftest import FIT_SMALL
-from tests.lmdrive_fixture import labelled_dataset
+from tests.support.lmdrive_fixture import labelled_dataset
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_two_process_ddp_fit_shards_the_data(tmp_path):
     data = labelled_dataset(tmp_path / "data", n=10)
     run, probe = tmp_path / "run", tmp_path / "probe"
-    callback = {"class_path": "tests.ddp_probe.RecordSamples", "init_args": {"out": str(probe)}}
+    callback = {
+        "class_path": "tests.support.ddp_probe.RecordSamples",
+        "init_args": {"out": str(probe)},
+    }
     cmd = [sys.executable, "-m", "lit_modules.fit", "--config", "configs/cpu/plain_wp.yaml"]
     cmd += [*FIT_SMALL, "--data.config.root", str(data), "--trainer.default_root_dir", str(run)]
     cmd += ["--data.config.sample_interval", "4", "--data.config.loader.batch_size", "5"]

@@ -12,7 +12,7 @@ from datamodules.inspection import inspect_sample
 from datamodules.lmdrive.conventions import VIEWS
 from datamodules.lmdrive.reader import Route, list_routes
 from datamodules.sidecar.generator import RouteLabelArrays, label_dir
-from tests.lmdrive_fixture import FixtureRoute, straight, write_route
+from tests.support.lmdrive_fixture import FixtureRoute, straight, write_route
 
 ACTOR_KEYS = {
     "id",

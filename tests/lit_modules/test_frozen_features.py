@@ -22,7 +22,7 @@ from lit_modules.losses import compute_losses
 from lit_modules.module import LadderModule
 from lit_modules.presets import config_path
 from tests.conftest import FIT_SMALL
-from tests.lmdrive_fixture import labelled_dataset
+from tests.support.lmdrive_fixture import labelled_dataset
 
 SIZE = (64, 48)
 

@@ -95,10 +95,10 @@ def test_a_second_command_on_a_dataset_waits_for_the_first_and_names_it(tmp_path
     import time
     from pathlib import Path
 
-    from tests.lmdrive_fixture import labelled_dataset
+    from tests.support.lmdrive_fixture import labelled_dataset
 
     root = labelled_dataset(tmp_path / "data", n=3)
-    repo = Path(__file__).resolve().parent.parent
+    repo = Path(__file__).resolve().parents[2]
     holder = subprocess.Popen(
         [sys.executable, "-c", HOLDER, str(root), "4"],
         cwd=repo,

@@ -29,9 +29,9 @@ from datamodules.sidecar.build import build_labels
 from datamodules.sidecar.generator import LABEL_DIR, label_dir
 from lit_modules.records import EVALUATION_LOG
 from tests.conftest import ladder_args
-from tests.lmdrive_fixture import labelled_dataset
+from tests.support.lmdrive_fixture import labelled_dataset
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")

@@ -18,7 +18,7 @@ from datamodules.sidecar.generator import (
     build_route_labels,
     label_dir,
 )
-from tests.lmdrive_fixture import FixtureActor, FixtureRoute, straight, turn, write_route
+from tests.support.lmdrive_fixture import FixtureActor, FixtureRoute, straight, turn, write_route
 
 
 def _route(root, name, fixture, **kw) -> Route:
@@ -201,7 +201,7 @@ def test_sim_actors_heights_class_overrides_meta_and_the_ego_row(tmp_path):
     names town and weather over the folder name; only the row within 1 m of the ego is
     the ego's own; traffic-light rows are scene state, never road users."""
     from datamodules.lmdrive.reader import DEFAULT_HEIGHT_M, parse_town_weather
-    from tests.lmdrive_fixture import FixtureLight
+    from tests.support.lmdrive_fixture import FixtureLight
 
     poses = straight(40, 5.0, math.pi / 2)  # heading north
     actors = [

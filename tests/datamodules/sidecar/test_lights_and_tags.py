@@ -12,7 +12,13 @@ import pytest
 from datamodules.constants import TAGS
 from datamodules.lmdrive.reader import Route, list_routes
 from datamodules.sidecar.generator import RouteLabelArrays, build_route_labels, label_dir
-from tests.lmdrive_fixture import FixtureActor, FixtureLight, FixtureRoute, straight, write_route
+from tests.support.lmdrive_fixture import (
+    FixtureActor,
+    FixtureLight,
+    FixtureRoute,
+    straight,
+    write_route,
+)
 
 
 def _labels(root, route: FixtureRoute, name="routes_town01_short_w0_00") -> RouteLabelArrays:

@@ -19,8 +19,8 @@ from hypothesis import strategies as st
 
 from app.schemas import PredictRequest
 from app.service import create_app
-from tests.schemathesis_hooks import register_images
-from tests.test_app import _jpeg, _multipart, _payload, _serving
+from tests.app.test_app import _jpeg, _multipart, _payload, _serving
+from tests.support.schemathesis_hooks import register_images
 
 
 @pytest.fixture(scope="module")
@@ -141,8 +141,8 @@ def test_schemathesis_run_passes_every_phase_with_every_check(app, tmp_path):
     from pathlib import Path
 
     tool = Path(sys.executable).with_name("schemathesis")
-    env = {**os.environ, "SCHEMATHESIS_HOOKS": "tests.schemathesis_hooks"}
-    env["PYTHONPATH"] = str(Path(__file__).resolve().parent.parent)
+    env = {**os.environ, "SCHEMATHESIS_HOOKS": "tests.support.schemathesis_hooks"}
+    env["PYTHONPATH"] = str(Path(__file__).resolve().parents[2])
     with _serving(app) as port:
         url = f"http://127.0.0.1:{port}/openapi.json"
         run = subprocess.run(

@@ -28,7 +28,7 @@ from lit_modules.convergence import Convergence, run_convergence
 from lit_modules.module import LadderModule
 from lit_modules.presets import config_path
 from tests.conftest import FIT_SMALL as SMALL
-from tests.lmdrive_fixture import labelled_dataset
+from tests.support.lmdrive_fixture import labelled_dataset
 
 
 @pytest.fixture(scope="module")
@@ -283,12 +283,12 @@ def test_teacher_export_feeds_teacher_aligned_training(dataset, tmp_path, capsys
     shutil.rmtree(plain)
 
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 
 
 def _fit_process(config_id, root, run, ckpt_every, subset_every, *extra, killer=None):
     """``python -m lit_modules.fit`` in its own process: 15 steps, validation every 5, a
-    periodic checkpoint every ``ckpt_every``; ``killer`` a callback of ``tests.kill_probe``
+    periodic checkpoint every ``ckpt_every``; ``killer`` a callback of ``tests.support.kill_probe``
     with its init args."""
     cmd = [sys.executable, "-m", "lit_modules.fit", "--config", str(config_path(config_id, "cpu"))]
     cmd += ["--data.config.root", str(root), "--trainer.default_root_dir", str(run), *SMALL]
@@ -298,7 +298,7 @@ def _fit_process(config_id, root, run, ckpt_every, subset_every, *extra, killer=
     cmd += ["--data.config.sample_interval", "2"]
     if killer is not None:
         name, args = killer
-        callback = {"class_path": f"tests.kill_probe.{name}", "init_args": args}
+        callback = {"class_path": f"tests.support.kill_probe.{name}", "init_args": args}
         cmd += ["--trainer.callbacks+", json.dumps(callback)]
     return subprocess.run([*cmd, *extra], cwd=REPO, capture_output=True, text=True, timeout=600)
 

@@ -17,7 +17,7 @@ from datamodules.datamodule import LMDriveDataModule
 from datamodules.errors import ConfigError, DataError
 from datamodules.samples import INPUT_KEYS, SIDECAR_KEYS, TARGET_KEYS
 from datamodules.sidecar.build import build_labels
-from tests.lmdrive_fixture import labelled_dataset
+from tests.support.lmdrive_fixture import labelled_dataset
 
 
 @pytest.fixture(scope="module")

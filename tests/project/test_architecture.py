@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 # Package -> packages it must never import.
 FORBIDDEN = {
     "datamodules": ("lit_modules", "reports", "app"),

@@ -1,6 +1,7 @@
 """Schemathesis hooks: what the service's document means by its image parts, for the pytest
-tests and for ``schemathesis run`` alike (``SCHEMATHESIS_HOOKS=tests.schemathesis_hooks``
-loads this module and so registers them).
+tests and for ``schemathesis run`` alike
+(``SCHEMATHESIS_HOOKS=tests.support.schemathesis_hooks`` loads this module and so registers
+them).
 
 OpenAPI 3.0 can say that a multipart part is a file (``format: binary``) and which media
 types it takes (``encoding.contentType``), not that its bytes must be a JPEG or PNG; so

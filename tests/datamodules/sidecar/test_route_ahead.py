@@ -31,7 +31,7 @@ from datamodules.sidecar.generator import (
     read_header,
 )
 from datamodules.sidecar.route_ahead import route_ahead_labels
-from tests.lmdrive_fixture import FixtureLight, FixtureRoute, gps, straight, write_route
+from tests.support.lmdrive_fixture import FixtureLight, FixtureRoute, gps, straight, write_route
 
 NONE = (ROUTE_HORIZON_M, 1.0)  # a distance with nothing ahead: the cap and its flag
 LEFT, FOLLOW, CHANGE = int(RoadOption.LEFT), int(RoadOption.LANEFOLLOW), 5
