@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from app.inputs import DEFAULT_MAX_PIXELS
+from app.memory import cap_malloc_arenas
 from datamodules.errors import command
 
 
@@ -68,6 +69,7 @@ def main(argv: list[str] | None = None) -> int:
         "cross-origin requests get 403)",
     )
     args = p.parse_args(argv)
+    cap_malloc_arenas()
     import uvicorn
 
     from app.inference import Batching

@@ -19,6 +19,7 @@ import math
 import queue
 import threading
 import time
+from collections import Counter
 from concurrent.futures import Future
 from dataclasses import dataclass, field
 
@@ -124,7 +125,9 @@ class BatchWorker:
         self._preparing = 0  # requests being decoded for this model
         self._running = 0  # requests in the forward now
         self._lock = threading.Lock()
-        self.batches: list[int] = []  # sizes of the batches run (for tests and figures)
+        # How many batches of each size have run (for tests and figures): bounded by
+        # max_batch, however long the server runs.
+        self.batch_sizes: Counter[int] = Counter()
         self.last_forward_s: float | None = None
         self.thread = threading.Thread(
             target=self._run, name=f"infer-{predictor.name}", daemon=True
@@ -198,7 +201,7 @@ class BatchWorker:
             batch = [j for j in self._collect(first) if j.future.set_running_or_notify_cancel()]
             if not batch:
                 continue
-            self.batches.append(len(batch))
+            self.batch_sizes[len(batch)] += 1
             self._running = len(batch)
             t0 = time.perf_counter()
             try:

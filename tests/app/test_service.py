@@ -192,14 +192,14 @@ def test_batched_answers_equal_single_answers(app, client):
         p["ego"]["speed"] = 2.0 + i
         p["target_point"] = [10.0 + 3 * i, (-1) ** i * 2.0]
     singles = [client.post("/predict", json=p).json() for p in payloads]
-    before = len(worker.batches)
+    before = worker.batch_sizes.copy()
     with ThreadPoolExecutor(8) as pool:
         for _ in range(5):  # until at least one forward took several requests at once
             together = list(pool.map(lambda p: client.post("/predict", json=p).json(), payloads))
             assert all(_same(a, b) for a, b in zip(together, singles, strict=True))
-            if max(worker.batches[before:], default=1) > 1:
+            if max(worker.batch_sizes - before, default=1) > 1:
                 break
-    assert max(worker.batches[before:]) > 1
+    assert max(worker.batch_sizes - before) > 1
 
 
 def test_health_answers_while_a_forward_runs(two_models):
@@ -378,12 +378,12 @@ def test_a_request_that_times_out_gets_503_and_its_queued_job_is_dropped(two_mod
             r = f.result()
             assert r.status_code == 503 and "--request-timeout-s" in r.text, r.text
             assert int(r.headers["retry-after"]) >= 1
-    batches = len(worker.batches)
+    batches = worker.batch_sizes.total()
     gate.set()
     ok = client.post("/predict", json=_payload())
     assert ok.status_code == 200
     # The held forward finished and the fresh request ran; the timed-out queued job did not.
-    assert len(worker.batches) == batches + 1
+    assert worker.batch_sizes.total() == batches + 1
 
 
 def test_several_models_and_their_comparison(client):

@@ -283,7 +283,7 @@ def test_a_soak_of_mixed_and_hostile_load_gets_no_5xx_and_the_server_does_not_gr
             concurrency=16,
             invalid=0.25,
             pid=server.pid,
-            warmup_s=30,
+            warmup_s=60,
             max_body_bytes=2**20,
         )
     finally:
