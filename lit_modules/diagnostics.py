@@ -31,7 +31,7 @@ from torchmetrics.functional.classification import binary_auroc
 from datamodules.constants import ACTOR_RADIUS_M, KS, NEAR_M, T_A, WAYPOINT_STEP_S, ActorColumn, K
 from datamodules.samples import Sidecar
 from lit_modules.matching import greedy_match
-from lit_modules.metrics import _l2, dynamics_errors, selector_counts
+from lit_modules.metrics import displacement, dynamics_errors, selector_counts
 from lit_modules.outputs import StudentOutput
 from lit_modules.records import (
     DYN_COLUMNS,
@@ -78,7 +78,7 @@ def slot_report(out: StudentOutput, sidecar: Sidecar) -> dict[str, torch.Tensor]
     matched = greedy_match(centre, actors[..., ActorColumn.XY], valid)
     ok = matched >= 0
     partner = actors.gather(1, matched.clamp(min=0)[..., None].expand(-1, -1, actors.shape[-1]))
-    err = _l2(centre, partner[..., :2]).masked_fill(~ok, torch.nan)
+    err = displacement(centre, partner[..., :2]).masked_fill(~ok, torch.nan)
     dist = partner[..., ActorColumn.DISTANCE].masked_fill(~ok, torch.nan)
     relevant = sidecar["relevant"] & valid
     own = out["selected"]  # the model's own hard top K over all slots

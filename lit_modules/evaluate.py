@@ -30,6 +30,7 @@ from lit_modules.checkpoint import load_module, run_datamodule
 from lit_modules.config import ConfigError, ModelConfig, run_model_section
 from lit_modules.convergence import run_convergence
 from lit_modules.diagnostics import ActorInterfaceHealth, slot_report
+from lit_modules.metrics import waypoint_errors
 from lit_modules.module import OPTIMISATION_KEYS, LadderModule
 from lit_modules.provenance import provenance
 from lit_modules.records import (
@@ -73,7 +74,7 @@ def _module_from_config(path: Path) -> tuple[LadderModule, dict]:
 def sample_rows(batch: dict, pred: torch.Tensor, tags: dict[str, np.ndarray]) -> dict[str, list]:
     """The columns every record has, for one batch."""
     tgt, mask = batch["targets"]["waypoints"], batch["targets"]["waypoint_mask"]
-    err = torch.linalg.vector_norm(pred - tgt, dim=-1).masked_fill(~mask, float("nan"))
+    err = waypoint_errors(pred, tgt, mask)
     sc, meta = batch["sidecar"], batch["meta"]
     valid, cls = sc["actor_mask"], sc["actor_class"]
     vru = ((cls == PEDESTRIAN) | (cls == CYCLIST)) & valid

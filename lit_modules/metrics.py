@@ -16,8 +16,17 @@ from torchmetrics import Metric
 from datamodules.constants import WAYPOINT_STEP_S
 
 
-def _l2(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+def displacement(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Euclidean distance over the last axis, in float32: the one definition of a waypoint's
+    (and an actor future's) error behind ADE, FDE, horizon L2 and Dyn-FDE, in validation
+    and in the records alike."""
     return torch.linalg.vector_norm(pred.float() - target.float(), dim=-1)
+
+
+def waypoint_errors(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Per-sample, per-horizon displacement ``[B, T]``, NaN where the target is masked: the
+    records' ``ade`` (its mean over T), ``fde`` (its last column) and ``l2_h*``."""
+    return displacement(pred, target).masked_fill(~mask.bool(), float("nan"))
 
 
 class _Mean(Metric):
@@ -37,7 +46,7 @@ class _Mean(Metric):
 
 class ADE(_Mean):
     def update(self, pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> None:
-        err = _l2(pred, target)
+        err = displacement(pred, target)
         m = mask.to(err.dtype)
         n = m.sum(-1)
         has = n > 0
@@ -48,7 +57,7 @@ class ADE(_Mean):
 
 class FDE(_Mean):
     def update(self, pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> None:
-        err = _l2(pred[:, -1], target[:, -1])
+        err = displacement(pred[:, -1], target[:, -1])
         valid = mask[:, -1].bool()
         self.total += err[valid].double().sum()
         self.count += valid.sum()
@@ -67,7 +76,7 @@ class HorizonL2(Metric):
         self.add_state("count", torch.zeros(horizon, dtype=torch.int64), dist_reduce_fx="sum")
 
     def update(self, pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> None:
-        err = _l2(pred, target)
+        err = displacement(pred, target)
         m = mask.bool()
         self.total += (err * m).double().sum(0)
         self.count += m.sum(0)
@@ -111,7 +120,7 @@ def dynamics_errors(futures, selected, matched, actor_future, actor_future_mask)
         actor_future_mask.gather(1, idx[..., None].expand(-1, -1, actor_future_mask.shape[2]))
         & ok[..., None]
     )
-    err = _l2(futures[..., :2], tgt[..., :2])  # [B, K, T_a]
+    err = displacement(futures[..., :2], tgt[..., :2])  # [B, K, T_a]
     n = mask.sum(-1)
     per_slot = torch.where(
         n > 0, (err * mask).sum(-1) / n.clamp(min=1), torch.zeros_like(err[..., 0])
