@@ -44,7 +44,10 @@ INTEGRATION_FILES = {
     "project/test_published_results.py",
     "datamodules/test_inspect_and_labels_cli.py",
 }
-INTEGRATION_TESTS = {"test_a_few_steps_drive_the_waypoint_loss_down"}
+INTEGRATION_TESTS = {
+    "test_a_few_steps_drive_the_waypoint_loss_down",
+    "test_left_and_right_turns_end_at_plus_and_minus_y",  # real SUMO turns
+}
 
 
 def file_under_tests(item) -> str:
