@@ -10,7 +10,8 @@ are copied losslessly (the same rows and metadata, re-encoded with zstd to keep 
 repository small). With ``--checkpoints CONFIG…`` the best checkpoints of those configs
 come too, weights only, with their sha256 and a few test samples' inputs
 (:mod:`reports.checkpoints`). The output folder is replaced atomically; the hand-written
-files already there (``recipe.md``, ``probe.json``) are kept.
+files already there (``README.md``, ``recipe.md``, ``probe.json`` and the recipe search's
+``search/`` curves) are kept.
 
 The published folder keeps the ladder's own layout for what the ladder needs to resume —
 ``records/``, the runs' ``DONE.json`` markers and the teacher export — so a ladder
@@ -34,8 +35,8 @@ from lit_modules.presets import TEACHER_FILE
 from lit_modules.records import EVALUATION_LOG, append_missing_ledger_lines
 from reports.analysis import analyze, write_results
 
-# Hand-written files of the output folder that publishing keeps.
-KEPT = ("README.md", "recipe.md", "probe.json")
+# What publishing keeps of the output folder: the hand-written files and the recipe search.
+KEPT = ("README.md", "recipe.md", "probe.json", "search")
 PROVENANCE_KEYS = ("train_provenance", "eval_provenance", "drive_provenance")
 
 
@@ -119,7 +120,6 @@ def publish(
     drives = [ladder / f for f in SUITES.values() if any((ladder / f).glob("*.parquet"))]
     revision = check_one_clean_revision([records])
     drive_revision = check_one_clean_revision(drives) if drives else None
-    kept = {name: (out / name).read_bytes() for name in KEPT if (out / name).exists()}
     with atomic_directory(out) as tmp:
         n = copy_records(records, tmp / "records")
         copy_ladder_state(ladder, tmp)
@@ -135,8 +135,11 @@ def publish(
             out.name,
             source=out / "results.json",
         )
-        for name, data in kept.items():
-            (tmp / name).write_bytes(data)
+        for name in KEPT:
+            if (out / name).is_dir():
+                shutil.copytree(out / name, tmp / name)
+            elif (out / name).exists():
+                shutil.copy2(out / name, tmp / name)
         published = (
             publish_checkpoints(ladder, tmp / CHECKPOINTS, checkpoints, seeds, split, samples)
             if checkpoints

@@ -110,12 +110,15 @@ def test_publish_needs_one_clean_commit_and_reproduces_the_results(ladder, tmp_p
     dst.mkdir(parents=True)
     (dst / "recipe.md").write_text("frozen on validation\n")
     (dst / "README.md").write_text("what this folder holds\n")
+    (dst / "search").mkdir()
+    (dst / "search" / "C1_plain_wp.csv").write_text("step,val_fde\n1000,2.5\n")
     _stamp(lad / "records", "abc123+dirty")
     args = ["publish", "--ladder", str(lad), "--out", str(dst), "--gallery", "0"]
     assert reports_main(args) == 2
     err = capsys.readouterr().err
     assert "not come from one clean commit" in err and "abc123+dirty" in err
-    assert sorted(p.name for p in dst.iterdir()) == ["README.md", "recipe.md"]  # nothing written
+    kept = ["README.md", "recipe.md", "search"]
+    assert sorted(p.name for p in dst.iterdir()) == kept  # nothing written
     _stamp(lad / "records", "abc123")
     first = sorted(lad.glob("records/*.parquet"))[0]
     table = pq.read_table(first)
@@ -132,6 +135,7 @@ def test_publish_needs_one_clean_commit_and_reproduces_the_results(ladder, tmp_p
     assert "revision abc123" in capsys.readouterr().out
     assert (dst / "recipe.md").read_text() == "frozen on validation\n"
     assert (dst / "README.md").read_text() == "what this folder holds\n"
+    assert (dst / "search" / "C1_plain_wp.csv").read_text() == "step,val_fde\n1000,2.5\n"
     html = (dst / "report" / "small" / "index.html").read_text()
     assert f"Built from <code>{dst / 'results.json'}</code>" in html  # not the temporary copy
     assert json.loads((dst / "report" / "small" / "experiment.json").read_text())["source"] == str(
