@@ -28,11 +28,13 @@ from reports.analysis import (
     load_records,
 )
 from reports.closed_loop import INFRACTION_KINDS, load_drives
+from reports.curves import load_curves
 from reports.figures import (
     horizon_figure,
     infraction_figure,
     route_delta_figure,
     sample_figure,
+    training_figure,
     trajectory_figure,
 )
 from reports.paper import PAPER_MAIN, PAPER_TEST_ROUTES
@@ -189,6 +191,9 @@ def build_report(
         (tmp / "figures").mkdir()
         horizon_figure(results["horizon_l2"], names, tmp / "figures" / "horizon_l2.png")
         route_delta_figure(_route_deltas(results), names, tmp / "figures" / "route_delta.png")
+        curves = load_curves(records_dir.parent)
+        if curves:
+            training_figure(curves, names, tmp / "figures" / "training.png")
         items = _gallery(sets, gallery_config, tmp, gallery)
         media = _closed_loop_media(results, records_dir.parent / DRIVES, tmp, names)
         html = (
@@ -204,6 +209,7 @@ def build_report(
                 gallery_config=names.get(gallery_config, gallery_config),
                 source=str(source),
                 closed_loop_media=media,
+                training_figure="figures/training.png" if curves else None,
                 **_tables(results, names, configs),
             )
         )

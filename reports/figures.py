@@ -1,5 +1,6 @@
-"""The report's figures (matplotlib, Agg): horizon-wise L2, route-level ΔFDE, and a sample
-sheet with the four views, projected waypoints and a bird's-eye view of the actors."""
+"""The report's figures (matplotlib, Agg): horizon-wise L2, route-level ΔFDE, the runs'
+validation curves, and a sample sheet with the four views, projected waypoints and a
+bird's-eye view of the actors."""
 
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ from datamodules.lmdrive.conventions import CAMERA_RIG, VIEWS, box_corners, proj
 from lit_modules.metrics import horizon_names
 
 GT, PRED, SIDECAR, MODEL = "#1b9e4b", "#d62728", "#ff8c00", "#1f5fbf"
+HEALTH = ("val_actor/slot_diversity", "val_actor/recall@5_own")  # the curves' slot health
 
 
 def _save(fig, path: Path) -> None:
@@ -159,4 +161,43 @@ def trajectory_figure(
     ax.set_ylabel("y (m)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
+    _save(fig, path)
+
+
+def training_figure(
+    curves: dict[tuple[str, int], list[dict[str, float]]], names: dict[str, str], path: Path
+) -> None:
+    """Validation FDE over the steps trained, one line per run (a colour per row, its best
+    validation dotted), and, where the rows have slots, their diversity and own-top-5
+    Recall over the same steps."""
+    order = list(names)
+    configs = sorted({c for c, _ in curves}, key=lambda c: order.index(c) if c in order else 99)
+    first_seed = {c: min(s for cc, s in curves if cc == c) for c in configs}
+    slots = {c for (c, _), rows in curves.items() if any(HEALTH[0] in r for r in rows)}
+    fig, axes = plt.subplots(1, 2 if slots else 1, figsize=(11 if slots else 7.5, 4.2))
+    fde_ax, health_ax = (axes[0], axes[1]) if slots else (axes, None)
+    colour = {c: plt.cm.tab20(i % 20) for i, c in enumerate(configs)}
+    for (c, seed), rows in sorted(curves.items()):
+        label = names.get(c, c) if seed == first_seed[c] else None
+        fde_ax.plot(
+            [r["step"] for r in rows],
+            [r["val/fde"] for r in rows],
+            color=colour[c],
+            lw=1,
+            label=label,
+        )
+        best = min(rows, key=lambda r: r["val/fde"])
+        fde_ax.plot(best["step"], best["val/fde"], "o", color=colour[c], ms=3)
+        for key, style in zip(HEALTH, ("-", "--"), strict=True):
+            points = [(r["step"], r[key]) for r in rows if key in r]
+            if c in slots and points:
+                health_ax.plot(*zip(*points, strict=True), style, color=colour[c], lw=1)
+    fde_ax.set_ylabel("validation FDE (m)")
+    fde_ax.legend(fontsize=7, ncol=2)
+    if health_ax is not None:
+        health_ax.set_ylabel("slot diversity (solid), own-top-5 Recall (dashed)")
+    for ax in (fde_ax, health_ax):
+        if ax is not None:
+            ax.set_xlabel("steps trained")
+            ax.grid(alpha=0.3)
     _save(fig, path)

@@ -14,7 +14,8 @@ files already there (``README.md``, ``recipe.md``, ``probe.json`` and the recipe
 ``search/`` curves) are kept.
 
 The published folder keeps the ladder's own layout for what the ladder needs to resume —
-``records/``, the runs' ``DONE.json`` markers and the teacher export — so a ladder
+``records/``, the runs' ``DONE.json`` markers and the teacher export (beside them each
+finished run's validation curve, ``curves/``: :mod:`reports.curves`) — so a ladder
 interrupted on one machine continues on another from a copy of it: finished runs are
 skipped and no test split is evaluated twice.
 """
@@ -34,6 +35,7 @@ from lit_modules.ladder import DONE
 from lit_modules.presets import TEACHER_FILE
 from lit_modules.records import EVALUATION_LOG, append_missing_ledger_lines
 from reports.analysis import analyze, write_results
+from reports.curves import CURVES, copy_curves
 
 # What publishing keeps of the output folder: the hand-written files and the recipe search.
 KEPT = ("README.md", "recipe.md", "probe.json", "search")
@@ -123,6 +125,7 @@ def publish(
     with atomic_directory(out) as tmp:
         n = copy_records(records, tmp / "records")
         copy_ladder_state(ladder, tmp)
+        copy_curves(ladder, tmp / CURVES)
         for folder in drives:
             copy_records(folder, tmp / folder.name)
         results = analyze(tmp / "records", split, seeds)

@@ -23,6 +23,7 @@ def test_report_is_self_contained_and_movable(ladder, tmp_path):
         "Route-level paired analysis",
         "Actor-conditioned slices",
         "Horizon-wise L2",
+        'id="training-figure"',  # the runs' validation curves, read from the ladder's runs
         "Learned actor diagnostics",
         "Progress and inertia",
         "Sidecar generator statistics",
@@ -136,6 +137,7 @@ def test_publish_needs_one_clean_commit_and_reproduces_the_results(ladder, tmp_p
     assert (dst / "recipe.md").read_text() == "frozen on validation\n"
     assert (dst / "README.md").read_text() == "what this folder holds\n"
     assert (dst / "search" / "C1_plain_wp.csv").read_text() == "step,val_fde\n1000,2.5\n"
+    assert not (dst / "curves").exists()  # this copy of the ladder has no runs
     html = (dst / "report" / "small" / "index.html").read_text()
     assert f"Built from <code>{dst / 'results.json'}</code>" in html  # not the temporary copy
     assert json.loads((dst / "report" / "small" / "experiment.json").read_text())["source"] == str(
