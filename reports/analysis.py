@@ -42,6 +42,7 @@ from reports.closed_loop import (
     load_drives,
     paired_scores,
     route_score_correlation,
+    run_score_correlation,
     scenario_table,
 )
 from reports.pdm import aligned_scores, pdm_table
@@ -682,6 +683,8 @@ def closed_loop_results(a: Aligned, ladder: Path, pdm: dict) -> dict:
         for c in a.order
         if all(pdm.get((c, s)) is not None for s in a.seeds[c])
     }
+    run_fde = {(c, s): float(np.nanmean(a.sets[(c, s)].fde)) for c in a.order for s in a.seeds[c]}
+    run_epdms = {k: float(np.mean(v["epdms"])) for k, v in pdm.items() if v is not None}
     drivers = {c for c, _ in drives}
     pairs = [(c, ALL[c].control) for c in ALL if c in drivers and ALL[c].control in drivers]
     return {
@@ -690,6 +693,8 @@ def closed_loop_results(a: Aligned, ladder: Path, pdm: dict) -> dict:
             "paired_vs_control": paired_scores(drives, pairs, bootstrap_ci),
             "fde_score_spearman": route_score_correlation(drives, route_fde),
             "pdm_score_spearman": route_score_correlation(drives, route_epdms),
+            "fde_model_spearman": run_score_correlation(drives, run_fde),
+            "pdm_model_spearman": run_score_correlation(drives, run_epdms),
             "scenarios": suite,
             "abilities": [a for a in ABILITIES if any(a in r["per_ability"] for r in suite)],
             "scripted": scripted,

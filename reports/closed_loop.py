@@ -205,3 +205,14 @@ def route_score_correlation(drives: dict, per_route: dict[str, dict[str, float]]
                 np.array([values[r] for r in routes]), np.array([scores[r] for r in routes])
             )
     return out
+
+
+def run_score_correlation(drives: dict, per_run: dict[tuple[str, int], float]) -> dict:
+    """Spearman correlation across the driven runs (each trained config and seed) of a
+    run's open-loop figure (its mean FDE or PDM score on the test samples) and its mean
+    driving score: whether the open-loop figure ranks the models as driving does (NAVSIM's
+    question, asked of whole models rather than of routes)."""
+    runs = sorted(k for k in per_run if k in drives)
+    score = [float(np.mean([r["driving_score"] for r in drives[k].values()])) for k in runs]
+    rho = _spearman(np.array([per_run[k] for k in runs]), np.array(score)) if runs else None
+    return {"runs": len(runs), "rho": rho}

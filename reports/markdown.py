@@ -30,8 +30,8 @@ def _change(reduction: float) -> str:
     return f"{_pct(abs(reduction))} {'lower' if reduction >= 0 else 'higher'}"
 
 
-def _pm(mean: float, std: float | None) -> str:
-    return f"{mean:.3f}" + (f" ± {std:.3f}" if std is not None else "")
+def _pm(mean: float, std: float | None, f: str = "{:.3f}") -> str:
+    return f.format(mean) + (f" ± {f.format(std)}" if std is not None else "")
 
 
 def best_val_fde(folder: Path | None, config: str, seeds: list[int]) -> float | None:
@@ -152,6 +152,73 @@ def pdm_markdown(results: dict) -> str:
     return "\n".join(lines)
 
 
+def _name(config: str) -> str:
+    return f"{ALL[config].name} (`{config}`)" if config in ALL else f"`{config}`"
+
+
+def _rho(entry: dict | None) -> str:
+    return DASH if not entry or entry.get("rho") is None else f"{entry['rho']:+.2f}"
+
+
+def closed_loop_markdown(results: dict) -> str:
+    """The closed-loop tables: whole routes per driver, the route-paired Δ driving score
+    against the matched control, the scripted suite's success per type (Wilson 95 % CI,
+    pooled over seeds), and how the open-loop figures rank the driven models."""
+    cl = results["closed_loop"]
+    lines = [
+        "| driver | seeds | routes | driving score | route completion (%) | completed "
+        "| success | outside lanes (% of route) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in cl["table"]:
+        lines.append(
+            f"| {_name(r['config'])} | {r['seeds']} | {r['routes']} "
+            f"| {_pm(r['driving_score'], r['driving_score_std'], '{:.1f}')} "
+            f"| {_pm(r['route_completion'], r['route_completion_std'], '{:.1f}')} "
+            f"| {_pct(r['completed'])} | {_pct(r['success'])} | {r['outside_lanes_pct']:.1f} |"
+        )
+    out = ["\n".join(lines)]
+    paired = [
+        f"- `{r['config']}` vs `{r['control']}`: route-paired Δ driving score "
+        f"{r['mean_delta']:+.1f}, 95 % CI [{r['ci_low']:+.1f}, {r['ci_high']:+.1f}], "
+        f"{r['wins']}/{r['routes']} route wins"
+        for r in cl["paired_vs_control"]
+    ]
+    if paired:
+        out.append("\n".join(paired))
+    kinds = cl.get("scripted_kinds") or []
+    if cl.get("scripted"):
+        head = "| driver | seeds | scenarios | success | " + " | ".join(kinds) + " |"
+        rows = [head, "|---|---|---|---|" + "---|" * len(kinds)]
+        for r in cl["scripted"]:
+            cells = []
+            for k in kinds:
+                a = r["per_ability"].get(k)
+                cells.append(
+                    f"{100 * a['success']:.0f} % [{100 * a['ci_low']:.0f}, {100 * a['ci_high']:.0f}]"
+                    if a
+                    else DASH
+                )
+            rows.append(
+                f"| {_name(r['config'])} | {r['seeds']} | {r['scenarios']} "
+                f"| {_pm(100 * r['success'], _scaled(r['success_std']), '{:.1f}')} % "
+                f"| {' | '.join(cells)} |"
+            )
+        out.append("\n".join(rows))
+    fde, pdm = cl.get("fde_model_spearman"), cl.get("pdm_model_spearman")
+    if fde and fde.get("runs"):
+        out.append(
+            f"Across the {fde['runs']} driven runs, Spearman's ρ of a run's mean driving score "
+            f"with its open-loop test FDE: {_rho(fde)}; with its EPDMS: {_rho(pdm)} "
+            f"({pdm['runs'] if pdm else 0} scored runs)."
+        )
+    return "\n\n".join(out)
+
+
+def _scaled(std: float | None) -> float | None:
+    return None if std is None else 100 * std
+
+
 def results_markdown(results: dict, folder: Path | None = None) -> str:
     """The README's tables; ``folder`` (the ladder or published folder) adds validation FDE."""
     split = results["splits"][results["meta"]["split"]]
@@ -167,5 +234,6 @@ def results_markdown(results: dict, folder: Path | None = None) -> str:
             vs_control(results),
             gates_table(results),
             *([pdm_markdown(results)] if results.get("pdm") else []),
+            *([closed_loop_markdown(results)] if results.get("closed_loop") else []),
         ]
     )

@@ -367,6 +367,7 @@ def test_closed_loop_analysis_by_hand(tmp_path):
         load_drives,
         paired_scores,
         route_score_correlation,
+        run_score_correlation,
     )
 
     write = drive_cli.write_records
@@ -413,6 +414,11 @@ def test_closed_loop_analysis_by_hand(tmp_path):
     assert p["ci_low"] == pytest.approx(-10.0) and p["ci_high"] == pytest.approx(30.0)
     rho = route_score_correlation(drives, {"ru_sidecar": {"a": 1.0, "b": 2.0}})
     assert rho == {"ru_sidecar": None}  # under three routes: no correlation
+    # Across runs: FDE 2, 1, 3 against mean scores 70, 70, 60 (a run not driven is left
+    # out). Ranks 2, 1, 3 and 2.5, 2.5, 1: covariance -1.5, norms sqrt(2), sqrt(1.5).
+    fde = {("ru_sidecar", 0): 2.0, ("ru_sidecar", 1): 1.0, ("wp_student", 0): 3.0}
+    across = run_score_correlation(drives, {**fde, ("plain_wp", 0): 9.0})
+    assert across["runs"] == 3 and across["rho"] == pytest.approx(-1.5 / 3**0.5, abs=1e-5)
 
 
 def test_route_score_correlation_ranks_tied_scores_alike_in_any_order():
@@ -512,6 +518,7 @@ def test_the_report_shows_the_scenario_suite_paths_and_videos(ladder, tmp_path):
 
     from reports.__main__ import main as reports_main
     from reports.build import build_report
+    from reports.markdown import results_markdown
 
     _, out, rc = ladder
     assert rc == 0
@@ -520,7 +527,7 @@ def test_the_report_shows_the_scenario_suite_paths_and_videos(ladder, tmp_path):
     routes = lad / "closed_loop"
     crash = {"kind": "collision_vehicle", "time_s": 1.0, "x": 4.0, "y": 1.0, "other": "v1"}
     ru = [_row("a", 60.0, 100.0, video="a.webp"), _row("b", 80.0, 80.0, "blocked")]
-    ru[0]["infractions"] = [crash]
+    ru[0] |= {"infractions": [crash], "success": False}
     drive_cli.write_records(routes, "ru_sidecar_seed0", {}, ru)
     drive_cli.write_records(
         routes, "expert_waypoints", {}, [_row("a", 100.0, 100.0), _row("b", 100.0, 100.0)]
@@ -560,10 +567,17 @@ def test_the_report_shows_the_scenario_suite_paths_and_videos(ladder, tmp_path):
     assert (red["ci_low"], red["ci_high"]) == pytest.approx((0.3006, 0.9544), abs=1e-3)
     assert ru_suite["per_ability"]["braking_lead"]["success"] == 0.0
     assert closed["abilities"] == ["braking_lead", "red_light"]
+    assert closed["fde_model_spearman"] == {"runs": 1, "rho": None}  # one driven run
+    table = results_markdown(json.loads(results.read_text()))
+    # Seed 0's routes: scores 60 and 80, completion 100 and 80, one completed (with a crash).
+    assert (
+        "| RU-sidecar, no teacher (`ru_sidecar`) | 1 | 2 | 70.0 | 90.0 | 50.0 % | 0.0 % |" in table
+    )
+    assert "| `expert` | 1 | 2 | 50.0 % | 50 % [9, 91] |" in table
     page = build_report(results, lad / "records", tmp_path / "site", gallery=1, name="cl")
     html = page.read_text()
     assert 'id="scenario-table"' in html and 'id="infraction-figure"' in html
-    assert 'id="scripted-table"' in html
+    assert 'id="scripted-table"' in html and 'id="closed-loop-model-correlation"' in html
     assert (page.parent / "figures" / "infractions.png").exists()
     # Route a first: the drivers differ most there (60 against 100).
     assert "figures/trajectory_0.png" in html and "a: the logged expert" in html
