@@ -55,12 +55,22 @@ def load_module(path: Path | str, map_location: str = "cpu") -> tuple[LadderModu
     return module.to(map_location), entry
 
 
+def stored_run_config(run_config: str | Mapping | None) -> dict:
+    """A checkpoint's stored run config as a mapping (it is kept as YAML text)."""
+    return yaml.safe_load(run_config) if isinstance(run_config, str) else dict(run_config or {})
+
+
+def run_seed(run_config: str | Mapping | None) -> int:
+    """The seed a run trained with (its ``seed_everything``), which names its records."""
+    return int(stored_run_config(run_config).get("seed_everything") or 0)
+
+
 def run_datamodule(
     run_config: str | dict | None, overrides: Mapping[str, Any] | None = None
 ) -> LMDriveDataModule:
     """The DataModule a run trained on, with ``overrides`` (dotted ``data.config`` field
     paths; ``None`` values keep the run's); images are read only if its model looks at them."""
-    cfg = yaml.safe_load(run_config) if isinstance(run_config, str) else (run_config or {})
+    cfg = stored_run_config(run_config)
     interface = run_model_section(cfg).get("interface")
     images = get_interface(interface).looks_at_cameras if interface is not None else None
     return LMDriveDataModule.from_run_config(cfg, {"images": images, **(overrides or {})})

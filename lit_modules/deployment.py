@@ -6,11 +6,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import torch
-import yaml
 
 from datamodules.config import run_data_config
 from datamodules.samples import build_inputs
-from lit_modules.checkpoint import load_module
+from lit_modules.checkpoint import load_module, run_seed, stored_run_config
 from lit_modules.config import ConfigError
 
 
@@ -29,11 +28,11 @@ class DeployedModel:
         self.cfg = cfg
         self.checkpoint = Path(checkpoint)
         run = self.module.run_config
-        self.run_config = yaml.safe_load(run) if isinstance(run, str) else (run or {})
+        self.run_config = stored_run_config(run)
         self.views = run_data_config(self.run_config).views
         self.history = cfg.encoder.history
         self.image_size = tuple(cfg.encoder.image_size)
-        self.seed = int(self.run_config.get("seed_everything", 0))
+        self.seed = run_seed(self.run_config)
 
     @property
     def name(self) -> str:

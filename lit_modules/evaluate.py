@@ -26,7 +26,7 @@ from datamodules.config import run_data_config
 from datamodules.constants import CYCLIST, HIGH_RELEVANCE, NEAR_M, PEDESTRIAN, ActorColumn, T
 from datamodules.errors import command
 from datamodules.files import atomic_write, atomic_write_text
-from lit_modules.checkpoint import load_module, run_datamodule
+from lit_modules.checkpoint import load_module, run_datamodule, run_seed, stored_run_config
 from lit_modules.config import ConfigError, ModelConfig, run_model_section
 from lit_modules.convergence import run_convergence
 from lit_modules.diagnostics import ActorInterfaceHealth, slot_report
@@ -144,12 +144,8 @@ def evaluate(
 ) -> Path:
     module, entry = load_module(ckpt, device) if ckpt else _module_from_config(config)
     cfg = module.cfg
-    run_cfg = (
-        yaml.safe_load(entry["run_config"])
-        if isinstance(entry.get("run_config"), str)
-        else (entry.get("run_config") or {})
-    )
-    seed = int(run_cfg.get("seed_everything", 0))
+    run_cfg = stored_run_config(entry.get("run_config"))
+    seed = run_seed(run_cfg)
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / records_name(cfg.config_id, seed, split)
     if target.exists() and split == "test" and not force:

@@ -29,8 +29,9 @@ import torch
 from datamodules.constants import CYCLIST, NEAR_M, PEDESTRIAN, ActorColumn
 from datamodules.errors import command
 from datamodules.files import atomic_write_text
-from lit_modules.checkpoint import load_module, run_datamodule
+from lit_modules.checkpoint import load_module, run_datamodule, run_seed
 from lit_modules.config import ConfigError
+from lit_modules.provenance import provenance
 
 # 512 features on a few thousand samples: the grid reaches strong ridges too.
 RIDGES = (1e-2, 1e-1, 1.0, 10.0, 100.0, 1e3, 1e4, 1e5)
@@ -153,7 +154,9 @@ def run(ckpt: Path, train_samples: int, val_samples: int, batch_size: int) -> di
     vx, vt = features(module, dm.subset_dataloader("val", val_samples), val_samples)
     return {
         "config": module.cfg.config_id,
+        "seed": run_seed(entry.get("run_config")),
         "checkpoint": str(ckpt),
+        "provenance": provenance(),
         "train_samples": len(tx),
         "val_samples": len(vx),
         "features": int(tx.shape[1]),

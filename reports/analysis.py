@@ -46,6 +46,7 @@ from reports.closed_loop import (
     scenario_table,
 )
 from reports.pdm import aligned_scores, pdm_table
+from reports.probes import load_probes
 from reports.progress import progress_table
 from reports.variance_components import (
     minimum_detectable_effect,
@@ -647,6 +648,7 @@ def analyze(directory: Path | str, split: str = "test", seeds: list[int] | None 
         "actor_diagnostics": diagnostics,
         "actor_diagnostics_runs": runs,
         "progress": progress_table(a.sets, a.order, a.seeds),
+        "probes": load_probes(Path(directory).parent),
         "pdm": pdm_table(pdm, a.order, a.seeds),
         "headroom": head,
         "gates": gates(head, diagnostics),

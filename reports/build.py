@@ -38,6 +38,7 @@ from reports.figures import (
     trajectory_figure,
 )
 from reports.paper import PAPER_MAIN, PAPER_TEST_ROUTES
+from reports.probes import PROBE_NAMES
 
 SUMMARY = "experiment.json"
 GATE_NAMES = {
@@ -299,6 +300,8 @@ def _tables(results: dict, names: dict, configs: list[str]) -> dict:
         "diagnostics": results["actor_diagnostics"],
         "progress": results.get("progress", []),
         "pdm": results.get("pdm", []),
+        "probes": results.get("probes", []),
+        "probe_names": PROBE_NAMES,
         "generator": results["generator"],
         "closed_loop": results.get("closed_loop"),
         "infraction_kinds": INFRACTION_KINDS,

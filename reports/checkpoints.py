@@ -18,11 +18,10 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import torch
-import yaml
 
 from datamodules.errors import UserError
 from datamodules.files import atomic_write, atomic_write_text, file_sha256
-from lit_modules.checkpoint import load_module, read_checkpoint
+from lit_modules.checkpoint import load_module, read_checkpoint, run_seed, stored_run_config
 from lit_modules.module import CHECKPOINT_KEY
 from lit_modules.records import records_name
 
@@ -91,8 +90,7 @@ def sample_batch(checkpoint: Path, split: str, n: int) -> dict:
     from datamodules.samples import collate
 
     entry = read_checkpoint(checkpoint)[CHECKPOINT_KEY]
-    run_cfg = entry.get("run_config")
-    cfg = yaml.safe_load(run_cfg) if isinstance(run_cfg, str) else (run_cfg or {})
+    cfg = stored_run_config(entry.get("run_config"))
     dm = LMDriveDataModule.from_run_config(cfg, {"images": True})
     dm.setup("test")
     ds = dm.datasets[split]
@@ -189,9 +187,7 @@ def reproduce(results: Path, split: str = "test") -> dict[str, float]:
     for name in names:
         module, entry = load_module(folder / name)
         pred = module(batch)["waypoints"].float().numpy()
-        cfg, run_cfg = entry["model_config"], entry.get("run_config") or {}
-        run_cfg = yaml.safe_load(run_cfg) if isinstance(run_cfg, str) else run_cfg
-        seed = int(run_cfg.get("seed_everything", 0))
+        cfg, seed = entry["model_config"], run_seed(entry.get("run_config"))
         table = pq.read_table(results / "records" / records_name(cfg["config_id"], seed, split))
         recorded = dict(
             zip(

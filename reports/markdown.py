@@ -13,6 +13,7 @@ from lit_modules.ladder import DONE
 from lit_modules.presets import ALL, BASELINE
 from reports.analysis import converged_label
 from reports.paper import PAPER_MAIN, PAPER_PAIRED, PAPER_TEST_ROUTES, PAPER_VS_CONTROL
+from reports.probes import PROBE_NAMES
 
 DASH = "–"
 
@@ -215,6 +216,19 @@ def closed_loop_markdown(results: dict) -> str:
     return "\n\n".join(out)
 
 
+def probe_markdown(results: dict) -> str:
+    """The linear probes per row, mean ± std over the probed seeds."""
+    head = "| configuration | checkpoints | " + " | ".join(PROBE_NAMES.values()) + " |"
+    lines = [head, "|---|---|" + "---|" * len(PROBE_NAMES)]
+    for r in results["probes"]:
+        cells = [
+            _pm(r["probes"][k]["mean"], r["probes"][k]["std"]) if k in r["probes"] else DASH
+            for k in PROBE_NAMES
+        ]
+        lines.append(f"| {_name(r['config'])} | {r['checkpoints']} | {' | '.join(cells)} |")
+    return "\n".join(lines)
+
+
 def _scaled(std: float | None) -> float | None:
     return None if std is None else 100 * std
 
@@ -234,6 +248,7 @@ def results_markdown(results: dict, folder: Path | None = None) -> str:
             vs_control(results),
             gates_table(results),
             *([pdm_markdown(results)] if results.get("pdm") else []),
+            *([probe_markdown(results)] if results.get("probes") else []),
             *([closed_loop_markdown(results)] if results.get("closed_loop") else []),
         ]
     )

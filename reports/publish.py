@@ -36,9 +36,10 @@ from lit_modules.presets import TEACHER_FILE
 from lit_modules.records import EVALUATION_LOG, append_missing_ledger_lines
 from reports.analysis import analyze, write_results
 from reports.curves import CURVES, copy_curves
+from reports.probes import PROBES
 
 # What publishing keeps of the output folder: the hand-written files and the recipe search.
-KEPT = ("README.md", "recipe.md", "probe.json", "search")
+KEPT = ("README.md", "recipe.md", PROBES, "search")
 PROVENANCE_KEYS = ("train_provenance", "eval_provenance", "drive_provenance")
 
 
@@ -123,6 +124,13 @@ def publish(
     revision = check_one_clean_revision([records])
     drive_revision = check_one_clean_revision(drives) if drives else None
     with atomic_directory(out) as tmp:
+        for name in KEPT:  # first: the analysis reads the probes
+            if (out / name).is_dir():
+                shutil.copytree(out / name, tmp / name)
+            elif (out / name).exists():
+                shutil.copy2(out / name, tmp / name)
+        if (ladder / PROBES).exists():  # probes made in the ladder folder are newer
+            shutil.copy2(ladder / PROBES, tmp / PROBES)
         n = copy_records(records, tmp / "records")
         copy_ladder_state(ladder, tmp)
         copy_curves(ladder, tmp / CURVES)
@@ -138,11 +146,6 @@ def publish(
             out.name,
             source=out / "results.json",
         )
-        for name in KEPT:
-            if (out / name).is_dir():
-                shutil.copytree(out / name, tmp / name)
-            elif (out / name).exists():
-                shutil.copy2(out / name, tmp / name)
         published = (
             publish_checkpoints(ladder, tmp / CHECKPOINTS, checkpoints, seeds, split, samples)
             if checkpoints

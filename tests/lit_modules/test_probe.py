@@ -119,6 +119,7 @@ def test_probe_cli_on_a_checkpoint(ladder, tmp_path):
     assert probe.main([*args, "--val-samples", "20", "--batch-size", "8"]) == 0
     (result,) = json.loads(target.read_text())
     assert result["config"] == "ru_sidecar" and result["features"] == 4 * 32
+    assert result["seed"] == 0 and "git_revision" in result["provenance"]
     assert set(result["probes"]) == {*probe.REGRESSION, *probe.DETECTION}
     const = out / "runs" / "sim_state" / "seed0" / "checkpoints" / "best.ckpt"
     assert probe.main(["--ckpt", str(const), "--out", str(tmp_path / "x.json")]) == 2

@@ -113,12 +113,16 @@ def test_publish_needs_one_clean_commit_and_reproduces_the_results(ladder, tmp_p
     (dst / "README.md").write_text("what this folder holds\n")
     (dst / "search").mkdir()
     (dst / "search" / "C1_plain_wp.csv").write_text("step,val_fde\n1000,2.5\n")
+    probes = {"actors_20m": {"metric": "r2", "value": 0.25, "ridge": 10.0}}
+    (dst / "probe.json").write_text(
+        json.dumps([{"config": "ru_sidecar", "seed": 0, "probes": probes}])
+    )
     _stamp(lad / "records", "abc123+dirty")
     args = ["publish", "--ladder", str(lad), "--out", str(dst), "--gallery", "0"]
     assert reports_main(args) == 2
     err = capsys.readouterr().err
     assert "not come from one clean commit" in err and "abc123+dirty" in err
-    kept = ["README.md", "recipe.md", "search"]
+    kept = ["README.md", "probe.json", "recipe.md", "search"]
     assert sorted(p.name for p in dst.iterdir()) == kept  # nothing written
     _stamp(lad / "records", "abc123")
     first = sorted(lad.glob("records/*.parquet"))[0]
@@ -138,7 +142,10 @@ def test_publish_needs_one_clean_commit_and_reproduces_the_results(ladder, tmp_p
     assert (dst / "README.md").read_text() == "what this folder holds\n"
     assert (dst / "search" / "C1_plain_wp.csv").read_text() == "step,val_fde\n1000,2.5\n"
     assert not (dst / "curves").exists()  # this copy of the ladder has no runs
+    (probed,) = json.loads((dst / "results.json").read_text())["probes"]  # read from the folder
+    assert probed["config"] == "ru_sidecar" and probed["probes"]["actors_20m"]["mean"] == 0.25
     html = (dst / "report" / "small" / "index.html").read_text()
+    assert 'id="probe-table"' in html
     assert f"Built from <code>{dst / 'results.json'}</code>" in html  # not the temporary copy
     assert json.loads((dst / "report" / "small" / "experiment.json").read_text())["source"] == str(
         dst / "results.json"
