@@ -51,7 +51,8 @@ def route_delta_figure(deltas: dict[str, np.ndarray], names: dict[str, str], pat
     ax.axvline(0.0, color="k", lw=0.8)
     ax.set_xlabel("route ΔFDE vs plain baseline (m), positive = better")
     ax.set_ylabel("routes")
-    ax.legend(fontsize=7)
+    if deltas:
+        ax.legend(fontsize=7)
     _save(fig, path)
 
 
@@ -176,7 +177,8 @@ def training_figure(
     slots = {c for (c, _), rows in curves.items() if any(HEALTH[0] in r for r in rows)}
     fig, axes = plt.subplots(1, 2 if slots else 1, figsize=(11 if slots else 7.5, 4.2))
     fde_ax, health_ax = (axes[0], axes[1]) if slots else (axes, None)
-    colour = {c: plt.cm.tab20(i % 20) for i, c in enumerate(configs)}
+    palette = [*plt.cm.tab10.colors, *plt.cm.tab20.colors[1::2]]  # distinct first, then paler
+    colour = {c: palette[i % len(palette)] for i, c in enumerate(configs)}
     for (c, seed), rows in sorted(curves.items()):
         label = names.get(c, c) if seed == first_seed[c] else None
         fde_ax.plot(
