@@ -37,7 +37,10 @@ KEPT_KEYS = (
     "global_step",
     "pytorch-lightning_version",
 )
-TOLERANCE_M = 1e-5  # float32 kernels may differ in the last bits between CPUs
+# A prediction again to 0.1 mm: on this machine it comes back within 3e-7 m (other batches);
+# another CPU's float32 kernels (oneDNN picks them by instruction set) may move it further,
+# while another checkpoint is off by metres.
+TOLERANCE_M = 1e-4
 
 
 def checkpoint_name(config_id: str, seed: int) -> str:
