@@ -240,15 +240,14 @@ def results_markdown(results: dict, folder: Path | None = None) -> str:
         f"{results['meta']['split']} split: {split['routes']} routes, {split['samples']} samples; "
         f"seeds {', '.join(str(s) for s in results['main'][0]['seeds'])}"
     )
-    return "\n\n".join(
-        [
-            head,
-            main_table(results, folder),
-            paired_table(results),
-            vs_control(results),
-            gates_table(results),
-            *([pdm_markdown(results)] if results.get("pdm") else []),
-            *([probe_markdown(results)] if results.get("probes") else []),
-            *([closed_loop_markdown(results)] if results.get("closed_loop") else []),
-        ]
-    )
+    sections = [
+        head,
+        main_table(results, folder),
+        paired_table(results),
+        vs_control(results),  # empty until an RU-sidecar row and its control have records
+        gates_table(results),
+        *([pdm_markdown(results)] if results.get("pdm") else []),
+        *([probe_markdown(results)] if results.get("probes") else []),
+        *([closed_loop_markdown(results)] if results.get("closed_loop") else []),
+    ]
+    return "\n\n".join(s for s in sections if s)
