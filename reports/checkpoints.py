@@ -62,6 +62,22 @@ def write_weights_only(src: Path, dst: Path) -> None:
     atomic_write(dst, lambda tmp: torch.save(slim, tmp))
 
 
+def run_best_checkpoint(ladder: Path, config_id: str, seed: int) -> Path | None:
+    """A finished run's best checkpoint: where its ``DONE.json`` says, else the published
+    copy that a ladder resumed from a results folder holds (``<ladder>/checkpoints/``: the
+    marker names the machine that trained it); ``None`` when the run is not finished."""
+    done = ladder / "runs" / config_id / f"seed{seed}" / "DONE.json"
+    if not done.exists():
+        return None
+    for path in (
+        Path(json.loads(done.read_text())["best"]),
+        ladder / CHECKPOINTS / checkpoint_name(config_id, seed),
+    ):
+        if path.exists():
+            return path
+    return None
+
+
 def best_checkpoints(ladder: Path, configs: list[str], seeds: list[int] | None) -> dict[str, Path]:
     """``{published name: the run's best checkpoint}`` (every finished seed of a config when
     ``seeds`` is ``None``); an error naming every missing run."""
@@ -72,9 +88,8 @@ def best_checkpoints(ladder: Path, configs: list[str], seeds: list[int] | None) 
             for p in (ladder / "runs" / cid).glob("seed*/DONE.json")
         )
         for seed in seeds if seeds is not None else done_seeds or [0]:
-            done = ladder / "runs" / cid / f"seed{seed}" / "DONE.json"
-            best = Path(json.loads(done.read_text())["best"]) if done.exists() else None
-            if best is None or not best.exists():
+            best = run_best_checkpoint(ladder, cid, seed)
+            if best is None:
                 missing.append(f"{cid} seed {seed}")
             else:
                 found[checkpoint_name(cid, seed)] = best

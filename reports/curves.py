@@ -62,8 +62,10 @@ def ladder_curves(ladder: Path) -> dict[tuple[str, int], list[dict[str, float]]]
 
 
 def copy_curves(ladder: Path, dst: Path) -> int:
-    """The validation curve of every finished run of ``ladder`` into ``dst``; how many."""
-    curves = ladder_curves(ladder)
+    """The validation curve of every finished run of ``ladder`` into ``dst``; how many.
+    A ladder resumed from a results folder keeps the curves of the runs it did not train
+    in its copy of ``curves/``: those come too."""
+    curves = {**read_curves(ladder / CURVES), **ladder_curves(ladder)}
     for (config, seed), rows in curves.items():
         dst.mkdir(parents=True, exist_ok=True)
         write_curve(rows, dst / curve_name(config, seed))

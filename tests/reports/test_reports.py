@@ -160,7 +160,13 @@ def test_publish_needs_one_clean_commit_and_reproduces_the_results(ladder, tmp_p
 
 def test_a_ladder_resumes_from_its_published_folder(ladder, tmp_path, capsys):
     """The published folder keeps the ladder's layout for resuming: a ladder started on a
-    copy of it trains and evaluates nothing again (the test split stays evaluated once)."""
+    copy of it trains and evaluates nothing again (the test split stays evaluated once),
+    and publishing from that copy on a machine without the first one's runs keeps every
+    curve and published checkpoint."""
+    import json
+
+    import torch
+
     from lit_modules.ladder import DONE
     from lit_modules.presets import TEACHER_FILE
     from tests.conftest import run_ladder
@@ -171,7 +177,8 @@ def test_a_ladder_resumes_from_its_published_folder(ladder, tmp_path, capsys):
     shutil.copytree(out, lad)
     _stamp(lad / "records", "abc123")
     dst = tmp_path / "results" / "small"
-    assert reports_main(["publish", "--ladder", str(lad), "--out", str(dst), "--gallery", "0"]) == 0
+    publish = ["publish", "--gallery", "0", "--checkpoints", "plain_wp"]
+    assert reports_main([*publish, "--ladder", str(lad), "--out", str(dst)]) == 0
     markers = sorted(p.relative_to(dst) for p in dst.glob(f"runs/*/seed*/{DONE}"))
     assert markers == sorted(p.relative_to(lad) for p in lad.glob(f"runs/*/seed*/{DONE}"))
     assert markers and (dst / TEACHER_FILE).exists()
@@ -183,6 +190,19 @@ def test_a_ladder_resumes_from_its_published_folder(ladder, tmp_path, capsys):
     assert not list(resumed.glob("runs/*/seed*/fit.log"))  # nothing trained again
     assert not list(resumed.glob("runs/*/seed*/checkpoints"))
     assert {p.name: p.read_bytes() for p in resumed.glob("records/*.parquet")} == before
+    for marker in resumed.glob(f"runs/*/seed*/{DONE}"):  # the first machine's paths
+        done = json.loads(marker.read_text())
+        marker.write_text(json.dumps({**done, "best": str(tmp_path / "gone" / "best.ckpt")}))
+    again = tmp_path / "results" / "again"
+    assert reports_main([*publish, "--ladder", str(resumed), "--out", str(again)]) == 0
+    curves = {p.name: p.read_text() for p in (dst / "curves").glob("*.csv")}
+    assert curves and {p.name: p.read_text() for p in (again / "curves").glob("*.csv")} == curves
+    names = sorted(p.name for p in (dst / "checkpoints").glob("*.ckpt"))
+    assert names and sorted(p.name for p in (again / "checkpoints").glob("*.ckpt")) == names
+    for name in names:
+        first, second = (torch.load(d / "checkpoints" / name) for d in (dst, again))
+        assert all(torch.equal(v, second["state_dict"][k]) for k, v in first["state_dict"].items())
+    assert reports_main(["verify", "--results", str(again)]) == 0
 
 
 def test_seeds_every_row_has_while_later_seeds_run(ladder, tmp_path, capsys):
