@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import io
+import lzma
 from collections.abc import Mapping
 from dataclasses import replace
 from pathlib import Path
@@ -16,13 +18,26 @@ from lit_modules.config import ConfigError, ModelConfig, run_model_section
 from lit_modules.interfaces import get_interface
 from lit_modules.module import CHECKPOINT_KEY, LadderModule
 
+XZ_MAGIC = b"\xfd7zXZ\x00"
+
+
+def _load(path: Path) -> dict:
+    """``torch.load`` of a checkpoint file, or of the xz-compressed one a results folder
+    publishes (``reports.checkpoints``), told apart by its first bytes."""
+    with path.open("rb") as f:
+        compressed = f.read(len(XZ_MAGIC)) == XZ_MAGIC
+    if compressed:
+        with lzma.open(path) as f:
+            return torch.load(io.BytesIO(f.read()), map_location="cpu", weights_only=True)
+    return torch.load(path, map_location="cpu", weights_only=True)
+
 
 def read_checkpoint(path: Path | str) -> dict:
     path = Path(path)
     if not path.exists():
         raise ConfigError(f"checkpoint {path} does not exist")
     try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        ckpt = _load(path)
     except Exception as exc:  # torch raises several types for truncated or foreign files
         raise ConfigError(
             f"checkpoint {path} cannot be read ({exc.__class__.__name__}: {exc})"

@@ -2,9 +2,11 @@
 their sha256, beside the model inputs of a few test samples, so that a fresh clone serves
 and drives them and checks that they reproduce the published records without the dataset.
 
-``checkpoints/<config>_seed<s>.ckpt`` keeps what :func:`lit_modules.checkpoint.load_module`
+``checkpoints/<config>_seed<s>.ckpt.xz`` keeps what :func:`lit_modules.checkpoint.load_module`
 reads (the state dict, the model and run config, the provenance and hyperparameters) and
-drops the optimizer state and the loops, a third of a training checkpoint.
+drops the optimizer state and the loops, a third of a training checkpoint; xz takes 13 %
+more off float32 weights (which is what brings fifteen of them under the budget), every
+reader of checkpoints opens it as it is, and ``xz -dk`` gives the plain ``torch`` file.
 ``checkpoints/SHA256SUMS`` is ``sha256sum -c``'s format. ``checkpoints/test_samples.npz``
 holds every input group of a few samples spread over the split, as the DataModule batches
 them (``group/key`` arrays and ``meta/sample_id``), read without pickle.
@@ -12,7 +14,9 @@ them (``group/key`` arrays and ``meta/sample_id``), read without pickle.
 
 from __future__ import annotations
 
+import io
 import json
+import lzma
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +32,7 @@ from lit_modules.records import records_name
 CHECKPOINTS = "checkpoints"
 SUMS = "SHA256SUMS"
 SAMPLES = "test_samples.npz"
+SUFFIX = ".ckpt.xz"
 BUDGET_BYTES = 60_000_000  # what a results folder may add to the repository in checkpoints
 KEPT_KEYS = (
     "state_dict",
@@ -44,7 +49,7 @@ TOLERANCE_M = 1e-4
 
 
 def checkpoint_name(config_id: str, seed: int) -> str:
-    return f"{config_id}_seed{seed}.ckpt"
+    return f"{config_id}_seed{seed}{SUFFIX}"
 
 
 def find_checkpoint(recorded: str | None, records: Path, config_id: str, seed: int) -> Path | None:
@@ -58,8 +63,9 @@ def find_checkpoint(recorded: str | None, records: Path, config_id: str, seed: i
 
 def write_weights_only(src: Path, dst: Path) -> None:
     ckpt = read_checkpoint(src)
-    slim = {k: ckpt[k] for k in KEPT_KEYS if k in ckpt}
-    atomic_write(dst, lambda tmp: torch.save(slim, tmp))
+    buf = io.BytesIO()
+    torch.save({k: ckpt[k] for k in KEPT_KEYS if k in ckpt}, buf)
+    atomic_write(dst, lambda tmp: tmp.write_bytes(lzma.compress(buf.getvalue(), preset=9)))
 
 
 def run_best_checkpoint(ladder: Path, config_id: str, seed: int) -> Path | None:
@@ -198,7 +204,7 @@ def reproduce(results: Path, split: str = "test") -> dict[str, float]:
     sample inputs: ``{checkpoint: largest |prediction − recorded prediction| in m}``; an
     error naming any checkpoint beyond :data:`TOLERANCE_M`."""
     folder = results / CHECKPOINTS
-    names = [n for n in check_sums(folder) if n.endswith(".ckpt")]
+    names = [n for n in check_sums(folder) if n.endswith(SUFFIX)]
     batch = read_samples(folder / SAMPLES)
     ids = batch["meta"]["sample_id"]
     out, bad = {}, []

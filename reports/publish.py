@@ -111,8 +111,9 @@ def publish(
 ) -> dict:
     """Copy, re-analyse and build (over ``seeds`` only, when given: every record is copied,
     the results and report cover those seeds), with the weights-only best checkpoints of
-    ``checkpoints`` (configs; :mod:`reports.checkpoints`); the summary of what was
-    published."""
+    every finished seed of ``checkpoints`` (configs; :mod:`reports.checkpoints`: a ladder
+    resumed from the folder on another machine drives and probes them); the summary of
+    what was published."""
     from reports.build import build_report
     from reports.checkpoints import CHECKPOINTS, publish_checkpoints
 
@@ -147,7 +148,7 @@ def publish(
             source=out / "results.json",
         )
         published = (
-            publish_checkpoints(ladder, tmp / CHECKPOINTS, checkpoints, seeds, split, samples)
+            publish_checkpoints(ladder, tmp / CHECKPOINTS, checkpoints, None, split, samples)
             if checkpoints
             else []
         )

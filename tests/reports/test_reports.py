@@ -167,6 +167,7 @@ def test_a_ladder_resumes_from_its_published_folder(ladder, tmp_path, capsys):
 
     import torch
 
+    from lit_modules.checkpoint import read_checkpoint
     from lit_modules.ladder import DONE
     from lit_modules.presets import TEACHER_FILE
     from tests.conftest import run_ladder
@@ -197,10 +198,10 @@ def test_a_ladder_resumes_from_its_published_folder(ladder, tmp_path, capsys):
     assert reports_main([*publish, "--ladder", str(resumed), "--out", str(again)]) == 0
     curves = {p.name: p.read_text() for p in (dst / "curves").glob("*.csv")}
     assert curves and {p.name: p.read_text() for p in (again / "curves").glob("*.csv")} == curves
-    names = sorted(p.name for p in (dst / "checkpoints").glob("*.ckpt"))
-    assert names and sorted(p.name for p in (again / "checkpoints").glob("*.ckpt")) == names
+    names = sorted(p.name for p in (dst / "checkpoints").glob("*.ckpt.xz"))
+    assert names and sorted(p.name for p in (again / "checkpoints").glob("*.ckpt.xz")) == names
     for name in names:
-        first, second = (torch.load(d / "checkpoints" / name) for d in (dst, again))
+        first, second = (read_checkpoint(d / "checkpoints" / name) for d in (dst, again))
         assert all(torch.equal(v, second["state_dict"][k]) for k, v in first["state_dict"].items())
     assert reports_main(["verify", "--results", str(again)]) == 0
 
@@ -279,10 +280,14 @@ def test_a_row_worse_than_its_control_reads_higher_not_a_negative_reduction() ->
 def test_published_checkpoints_are_weights_only_and_reproduce_their_records(
     ladder, tmp_path, capsys, monkeypatch
 ):
-    """``publish --checkpoints`` writes the best checkpoints without optimizer state, their
+    """``publish --checkpoints`` writes the best checkpoints of every finished seed (also
+    while ``--seeds`` restricts the results) without optimizer state, xz-compressed, their
     sha256 and a few samples' inputs; ``verify`` reruns them on those inputs and finds the
     recorded predictions, and fails, naming the file, on a changed checkpoint or records
     that another run wrote."""
+    import io
+    import lzma
+
     import pyarrow as pa
     import pyarrow.parquet as pq
     import torch
@@ -297,7 +302,7 @@ def test_published_checkpoints_are_weights_only_and_reproduce_their_records(
     _stamp(lad / "records", "abc123")
     dst = tmp_path / "results" / "small"
     args = ["publish", "--ladder", str(lad), "--out", str(dst), "--gallery", "0"]
-    args += ["--checkpoints", "ru_sidecar", "plain_wp", "--samples", "3"]
+    args += ["--checkpoints", "ru_sidecar", "plain_wp", "--samples", "3", "--seeds", "0"]
     monkeypatch.setattr(ck, "BUDGET_BYTES", 1000)
     assert reports_main(args) == 2
     assert "over the 0 MB a results folder may hold" in capsys.readouterr().err
@@ -306,12 +311,14 @@ def test_published_checkpoints_are_weights_only_and_reproduce_their_records(
     assert reports_main(args) == 0
     assert "with 4 checkpoints" in capsys.readouterr().out
     folder = dst / "checkpoints"
-    names = sorted(p.name for p in folder.glob("*.ckpt"))
-    assert names == [f"{c}_seed{s}.ckpt" for c in ("plain_wp", "ru_sidecar") for s in (0, 1)]
+    names = sorted(p.name for p in folder.glob("*.ckpt.xz"))
+    assert names == [f"{c}_seed{s}.ckpt.xz" for c in ("plain_wp", "ru_sidecar") for s in (0, 1)]
     for name in names:
-        slim = torch.load(folder / name, weights_only=True)
+        plain = io.BytesIO(lzma.decompress((folder / name).read_bytes()))  # what xz -d gives
+        slim = torch.load(plain, weights_only=True)
         assert set(slim) <= set(ck.KEPT_KEYS) and "optimizer_states" not in slim
-        source = lad / "runs" / name.rsplit("_seed", 1)[0] / f"seed{name[-6]}" / "checkpoints"
+        config, seed = name.removesuffix(".ckpt.xz").rsplit("_seed", 1)
+        source = lad / "runs" / config / f"seed{seed}" / "checkpoints"
         assert (folder / name).stat().st_size < (source / "best.ckpt").stat().st_size
         load_module(folder / name)
     batch = ck.read_samples(folder / ck.SAMPLES)
@@ -331,9 +338,18 @@ def test_published_checkpoints_are_weights_only_and_reproduce_their_records(
     pred = pa.array(shifted, type=table.schema.field("pred").type)
     pq.write_table(table.set_column(table.schema.get_field_index("pred"), "pred", pred), records)
     assert reports_main(["verify", "--results", str(dst)]) == 2
-    assert "plain_wp_seed1.ckpt (1.00e-02 m)" in capsys.readouterr().err
-    data = bytearray((folder / "ru_sidecar_seed0.ckpt").read_bytes())
+    assert "plain_wp_seed1.ckpt.xz (1.00e-02 m)" in capsys.readouterr().err
+    data = bytearray((folder / "ru_sidecar_seed0.ckpt.xz").read_bytes())
     data[-100] ^= 0xFF
-    (folder / "ru_sidecar_seed0.ckpt").write_bytes(bytes(data))
+    (folder / "ru_sidecar_seed0.ckpt.xz").write_bytes(bytes(data))
     assert reports_main(["verify", "--results", str(dst)]) == 2
-    assert "ru_sidecar_seed0.ckpt in" in capsys.readouterr().err
+    assert "ru_sidecar_seed0.ckpt.xz in" in capsys.readouterr().err
+    import pytest
+
+    from lit_modules.checkpoint import read_checkpoint
+    from lit_modules.config import ConfigError
+
+    cut = tmp_path / "cut.ckpt.xz"  # a published checkpoint cut short is named, not crashed on
+    cut.write_bytes((folder / names[0]).read_bytes()[:5000])
+    with pytest.raises(ConfigError, match=r"cut\.ckpt\.xz cannot be read"):
+        read_checkpoint(cut)
