@@ -71,13 +71,16 @@ def write_weights_only(src: Path, dst: Path) -> None:
 def run_best_checkpoint(ladder: Path, config_id: str, seed: int) -> Path | None:
     """A finished run's best checkpoint: where its ``DONE.json`` says, else the published
     copy that a ladder resumed from a results folder holds (``<ladder>/checkpoints/``: the
-    marker names the machine that trained it); ``None`` when the run is not finished."""
+    marker names the machine that trained it; compressed, or as ``xz -dk`` leaves it);
+    ``None`` when the run is not finished."""
     done = ladder / "runs" / config_id / f"seed{seed}" / "DONE.json"
     if not done.exists():
         return None
+    published = ladder / CHECKPOINTS / checkpoint_name(config_id, seed)
     for path in (
         Path(json.loads(done.read_text())["best"]),
-        ladder / CHECKPOINTS / checkpoint_name(config_id, seed),
+        published,
+        published.with_suffix(""),
     ):
         if path.exists():
             return path

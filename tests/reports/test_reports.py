@@ -164,12 +164,14 @@ def test_a_ladder_resumes_from_its_published_folder(ladder, tmp_path, capsys):
     and publishing from that copy on a machine without the first one's runs keeps every
     curve and published checkpoint."""
     import json
+    import lzma
 
     import torch
 
     from lit_modules.checkpoint import read_checkpoint
     from lit_modules.ladder import DONE
     from lit_modules.presets import TEACHER_FILE
+    from reports.checkpoints import run_best_checkpoint
     from tests.conftest import run_ladder
 
     root, out, rc = ladder
@@ -204,6 +206,12 @@ def test_a_ladder_resumes_from_its_published_folder(ladder, tmp_path, capsys):
         first, second = (read_checkpoint(d / "checkpoints" / name) for d in (dst, again))
         assert all(torch.equal(v, second["state_dict"][k]) for k, v in first["state_dict"].items())
     assert reports_main(["verify", "--results", str(again)]) == 0
+    xz = resumed / "checkpoints" / names[0]  # decompressed for an older revision's probes
+    plain = xz.with_suffix("")
+    plain.write_bytes(lzma.decompress(xz.read_bytes()))
+    xz.unlink()
+    config, seed = names[0].removesuffix(".ckpt.xz").rsplit("_seed", 1)
+    assert run_best_checkpoint(resumed, config, int(seed)) == plain
 
 
 def test_seeds_every_row_has_while_later_seeds_run(ladder, tmp_path, capsys):
