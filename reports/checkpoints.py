@@ -87,16 +87,16 @@ def run_best_checkpoint(ladder: Path, config_id: str, seed: int) -> Path | None:
     return None
 
 
-def best_checkpoints(ladder: Path, configs: list[str], seeds: list[int] | None) -> dict[str, Path]:
-    """``{published name: the run's best checkpoint}`` (every finished seed of a config when
-    ``seeds`` is ``None``); an error naming every missing run."""
+def best_checkpoints(ladder: Path, configs: list[str]) -> dict[str, Path]:
+    """``{published name: the run's best checkpoint}`` over every finished seed of each
+    config; an error naming every missing run."""
     found, missing = {}, []
     for cid in configs:
         done_seeds = sorted(
             int(p.parent.name.removeprefix("seed"))
             for p in (ladder / "runs" / cid).glob("seed*/DONE.json")
         )
-        for seed in seeds if seeds is not None else done_seeds or [0]:
+        for seed in done_seeds or [0]:
             best = run_best_checkpoint(ladder, cid, seed)
             if best is None:
                 missing.append(f"{cid} seed {seed}")
@@ -105,7 +105,7 @@ def best_checkpoints(ladder: Path, configs: list[str], seeds: list[int] | None) 
     if missing:
         raise UserError(
             f"no best checkpoint in {ladder} for {', '.join(missing)}",
-            "let the ladder finish those runs or publish fewer configs/seeds",
+            "let the ladder finish those runs or publish fewer configs",
         )
     return found
 
@@ -155,13 +155,13 @@ def publish_checkpoints(
     ladder: Path,
     dst: Path,
     configs: list[str],
-    seeds: list[int] | None,
     split: str,
     n_samples: int,
 ) -> list[str]:
-    """Weights-only best checkpoints of ``configs`` × ``seeds``, their sums and the sample
-    inputs under ``dst``; the published names. Nothing is written over the size budget."""
-    sources = best_checkpoints(ladder, configs, seeds)
+    """Weights-only best checkpoints of every finished seed of ``configs``, their sums and
+    the sample inputs under ``dst``; the published names. Nothing is written over the size
+    budget."""
+    sources = best_checkpoints(ladder, configs)
     dst.mkdir(parents=True, exist_ok=True)
     for name, src in sources.items():
         write_weights_only(src, dst / name)
@@ -172,7 +172,7 @@ def publish_checkpoints(
         raise UserError(
             f"{len(sources)} weights-only checkpoints take {total / 1e6:.1f} MB, over the "
             f"{BUDGET_BYTES / 1e6:.0f} MB a results folder may hold",
-            "publish the checkpoints of fewer configs or seeds (--checkpoints, --seeds)",
+            "publish the checkpoints of fewer configs (--checkpoints)",
         )
     write_samples(sample_batch(next(iter(sources.values())), split, n_samples), dst / SAMPLES)
     names = [*sources, SAMPLES]

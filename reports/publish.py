@@ -148,7 +148,7 @@ def publish(
             source=out / "results.json",
         )
         published = (
-            publish_checkpoints(ladder, tmp / CHECKPOINTS, checkpoints, None, split, samples)
+            publish_checkpoints(ladder, tmp / CHECKPOINTS, checkpoints, split, samples)
             if checkpoints
             else []
         )
