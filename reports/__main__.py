@@ -9,8 +9,31 @@ import argparse
 import sys
 from pathlib import Path
 
-from datamodules.errors import command
+from datamodules.errors import UserError, command
 from reports.analysis import analyze, write_results
+
+ROW_SEEDS_HELP = (
+    "rows run on more seeds than --seeds, each as CONFIG=S,S,... "
+    "(e.g. plain_wp=0,1,2,3,4); comparisons pair the seeds both rows share"
+)
+
+
+def row_seeds(items: list[str] | None) -> dict[str, list[int]] | None:
+    """``CONFIG=0,1,2`` items as a mapping; a malformed item names itself."""
+    if not items:
+        return None
+    out: dict[str, list[int]] = {}
+    for item in items:
+        config, _, seeds = item.partition("=")
+        try:
+            out[config] = [int(s) for s in seeds.split(",")]
+        except ValueError:
+            raise UserError(
+                f"--row-seeds {item!r} is not CONFIG=SEEDS", "write it as plain_wp=0,1,2,3,4"
+            ) from None
+        if not config:
+            raise UserError(f"--row-seeds {item!r} names no config", "write it as plain_wp=0,1,2")
+    return out
 
 
 @command
@@ -22,6 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     a.add_argument("--out", type=Path, required=True)
     a.add_argument("--split", default="test")
     a.add_argument("--seeds", type=int, nargs="+", help="analyse these seeds' records only")
+    a.add_argument("--row-seeds", nargs="+", metavar="CONFIG=SEEDS", help=ROW_SEEDS_HELP)
     b = sub.add_parser("build", help="render the HTML report")
     b.add_argument("--results", type=Path, required=True)
     b.add_argument("--records", type=Path, required=True)
@@ -33,6 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--split", default="test")
     c.add_argument("--gallery", type=int, default=2)
     c.add_argument("--seeds", type=int, nargs="+", help="results and report of these seeds only")
+    c.add_argument("--row-seeds", nargs="+", metavar="CONFIG=SEEDS", help=ROW_SEEDS_HELP)
     c.add_argument(
         "--checkpoints",
         nargs="+",
@@ -57,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
         print(results_markdown(json.loads(args.results.read_text()), args.results.parent))
         return 0
     if args.cmd == "analyze":
-        results = analyze(args.records, args.split, args.seeds)
+        results = analyze(args.records, args.split, args.seeds, row_seeds(args.row_seeds))
         write_results(results, args.out)
         print(f"wrote {args.out} ({len(results['main'])} configurations)")
         return 0
@@ -78,6 +103,7 @@ def main(argv: list[str] | None = None) -> int:
             args.seeds,
             args.checkpoints,
             args.samples,
+            row_seeds(args.row_seeds),
         )
         print(
             f"published {done['records']} records files ({done['configs']} configurations, "

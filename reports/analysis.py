@@ -156,11 +156,22 @@ def _read(path: Path, split: str) -> RecordSet | None:
     )
 
 
+def row_selection(
+    config: str, seeds: list[int] | None, row_seeds: dict[str, list[int]] | None
+) -> list[int] | None:
+    """The seeds read of ``config``: its own in ``row_seeds`` (rows run on more seeds than
+    the rest), else ``seeds``; ``None`` for all."""
+    return (row_seeds or {}).get(config, seeds)
+
+
 def load_records(
-    directory: Path | str, split: str = "test", seeds: list[int] | None = None
+    directory: Path | str,
+    split: str = "test",
+    seeds: list[int] | None = None,
+    row_seeds: dict[str, list[int]] | None = None,
 ) -> dict[tuple[str, int], RecordSet]:
-    """All record sets of one split under ``directory`` (of ``seeds`` only, when given),
-    validated and aligned by sample."""
+    """All record sets of one split under ``directory`` (of ``seeds`` only, when given, or
+    of a row's own ``row_seeds``), validated and aligned by sample."""
     directory = Path(directory)
     files = record_files(directory)
     if not files:
@@ -170,7 +181,10 @@ def load_records(
     sets: dict[tuple[str, int], RecordSet] = {}
     for path in files:
         rs = _read(path, split)
-        if rs is None or (seeds is not None and rs.seed not in seeds):
+        if rs is None:
+            continue
+        wanted = row_selection(rs.config, seeds, row_seeds)
+        if wanted is not None and rs.seed not in wanted:
             continue
         key = (rs.config, rs.seed)
         if key in sets:
@@ -213,23 +227,44 @@ def _align(sets: dict[tuple[str, int], RecordSet]) -> None:
 
 
 def check_seeds(
-    sets: dict[tuple[str, int], RecordSet], baseline: str = BASELINE
+    sets: dict[tuple[str, int], RecordSet],
+    baseline: str = BASELINE,
+    seeds: list[int] | None = None,
+    row_seeds: dict[str, list[int]] | None = None,
 ) -> dict[str, list[int]]:
-    seeds: dict[str, list[int]] = {}
+    """Each row's seeds. A row must have every seed of the baseline's that it was asked
+    for (all of them, unless the selection gives the baseline more seeds than the row)."""
+    found: dict[str, list[int]] = {}
     for c, s in sets:
-        seeds.setdefault(c, []).append(s)
-    seeds = {c: sorted(v) for c, v in seeds.items()}
-    if baseline not in seeds:
+        found.setdefault(c, []).append(s)
+    found = {c: sorted(v) for c, v in found.items()}
+    if baseline not in found:
         raise RecordsError(
             f"no records of the baseline {baseline!r}: every comparison is against it"
         )
-    for c, v in seeds.items():
-        missing = sorted(set(seeds[baseline]) - set(v))
+    unknown = sorted(set(row_seeds or {}) - set(found))
+    if unknown:
+        raise RecordsError(
+            f"--row-seeds names {unknown}, which have no records of these seeds; "
+            f"the rows with records: {sorted(found)}"
+        )
+    for c, v in found.items():
+        wanted = set(found[baseline])
+        if (selected := row_selection(c, seeds, row_seeds)) is not None:
+            wanted &= set(selected)
+        missing = sorted(wanted - set(v))
         if missing:
             raise RecordsError(
-                f"{c} lacks seeds {missing} that {baseline} has; evaluate them or drop them from {baseline}"
+                f"{c} lacks seeds {missing} that {baseline} has; evaluate them, drop them from "
+                f"{baseline}, or analyse the seeds every row has (--seeds, with --row-seeds "
+                "ROW=SEEDS for the rows run on more)"
             )
-    return seeds
+    return found
+
+
+def shared_seeds(seeds: dict[str, list[int]], config: str, other: str) -> list[int]:
+    """The seeds two rows share: what a comparison between them pairs."""
+    return sorted(set(seeds[config]) & set(seeds[other]))
 
 
 def _std(values: list[float]) -> float | None:
@@ -279,6 +314,7 @@ def paired(
     return {
         "config": config,
         "baseline": baseline,
+        "seeds": list(seeds),
         "mean_delta": float(d.mean()),
         "median_delta": float(np.median(d)),
         "ci_low": lo,
@@ -364,9 +400,14 @@ class Aligned:
         )
 
 
-def align(directory: Path | str, split: str, seeds: list[int] | None = None) -> Aligned:
-    sets = load_records(directory, split, seeds)
-    seeds = check_seeds(sets)
+def align(
+    directory: Path | str,
+    split: str,
+    seeds: list[int] | None = None,
+    row_seeds: dict[str, list[int]] | None = None,
+) -> Aligned:
+    sets = load_records(directory, split, seeds, row_seeds)
+    seeds = check_seeds(sets, BASELINE, seeds, row_seeds)
     order = [c for c in ALL if c in seeds] + sorted(c for c in seeds if c not in ALL)
     encoded = pc.dictionary_encode(next(iter(sets.values())).route_id)
     route_idx = encoded.indices.to_numpy(zero_copy_only=False).astype(np.int64)
@@ -396,7 +437,7 @@ def main_table(a: Aligned) -> list[dict]:
                 np.mean(
                     [
                         _reduction(per_seed[(BASELINE, s)]["fde"], per_seed[(c, s)]["fde"])
-                        for s in ss
+                        for s in shared_seeds(a.seeds, c, BASELINE)
                     ]
                 )
             )
@@ -434,13 +475,12 @@ def converged_label(row: dict) -> str:
 
 
 def controls_of(a: Aligned) -> list[tuple[str, str]]:
-    """(row, its matched control) from the ladder table, where both have records."""
+    """(row, its matched control) from the ladder table, where both have records of a
+    seed they share."""
     return [
         (c, ALL[c].control)
         for c in a.order
-        if c in ALL
-        and ALL[c].control in a.seeds
-        and set(a.seeds[ALL[c].control]) <= set(a.seeds[c])
+        if c in ALL and ALL[c].control in a.seeds and shared_seeds(a.seeds, c, ALL[c].control)
     ]
 
 
@@ -604,11 +644,18 @@ def gates(head: dict, diagnostics: dict) -> dict:
     }
 
 
-def analyze(directory: Path | str, split: str = "test", seeds: list[int] | None = None) -> dict:
+def analyze(
+    directory: Path | str,
+    split: str = "test",
+    seeds: list[int] | None = None,
+    row_seeds: dict[str, list[int]] | None = None,
+) -> dict:
     """Every quantity of ``results.json`` from the records under ``directory``; with
     ``seeds``, from those seeds' records only (a ladder whose later seeds are still running
-    is analysed over the seeds every row has)."""
-    a = align(directory, split, seeds)
+    is analysed over the seeds every row has), and with ``row_seeds``, the named rows'
+    (the decisive rows, run on more seeds) from theirs. Each row is tabled over its own
+    seeds, each comparison over the seeds both rows share."""
+    a = align(directory, split, seeds, row_seeds)
     pdm = {k: aligned_scores(rs.path, rs.sample_id.to_pylist()) for k, rs in a.sets.items()}
     main = main_table(a)
     runs = diagnostics_runs(a)
@@ -625,12 +672,14 @@ def analyze(directory: Path | str, split: str = "test", seeds: list[int] | None 
     return {
         "main": main,
         "route_paired": [
-            paired(a.sets, c, BASELINE, a.seeds[BASELINE], a.route_idx, a.route_names)
+            paired(
+                a.sets, c, BASELINE, shared_seeds(a.seeds, c, BASELINE), a.route_idx, a.route_names
+            )
             for c in a.order
             if c != BASELINE
         ],
         "route_paired_vs_control": [
-            paired(a.sets, c, ctrl, a.seeds[ctrl], a.route_idx, a.route_names)
+            paired(a.sets, c, ctrl, shared_seeds(a.seeds, c, ctrl), a.route_idx, a.route_names)
             for c, ctrl in controls_of(a)
         ],
         "slices": slices_table(a),
@@ -654,7 +703,7 @@ def analyze(directory: Path | str, split: str = "test", seeds: list[int] | None 
         "gates": gates(head, diagnostics),
         "generator": generator,
         "splits": _splits(a, split),
-        "meta": _meta(a, split, seeds),
+        "meta": _meta(a, split, seeds, row_seeds),
         **closed_loop_results(a, Path(directory).parent, pdm),
     }
 
@@ -718,10 +767,13 @@ def _splits(a: Aligned, split: str) -> dict:
     return splits
 
 
-def _meta(a: Aligned, split: str, seeds: list[int] | None) -> dict:
+def _meta(
+    a: Aligned, split: str, seeds: list[int] | None, row_seeds: dict[str, list[int]] | None
+) -> dict:
     return {
         "split": split,
         "seeds": sorted(seeds) if seeds is not None else None,
+        "row_seeds": {c: sorted(v) for c, v in row_seeds.items()} if row_seeds else None,
         "baseline": BASELINE,
         "control": CONTROL,
         "primary": PRIMARY,

@@ -186,7 +186,8 @@ def build_report(
     out.mkdir(parents=True, exist_ok=True)
     configs = [r["config"] for r in results["main"]]
     names = _names(configs)
-    sets = load_records(records_dir, results["meta"]["split"], results["meta"].get("seeds"))
+    meta = results["meta"]
+    sets = load_records(records_dir, meta["split"], meta.get("seeds"), meta.get("row_seeds"))
     gallery_config = PRIMARY if PRIMARY in configs else configs[0]
     with atomic_directory(out / name) as tmp:
         (tmp / "figures").mkdir()

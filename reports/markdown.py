@@ -233,12 +233,26 @@ def _scaled(std: float | None) -> float | None:
     return None if std is None else 100 * std
 
 
+def seeds_line(main: list[dict]) -> str:
+    """The seeds most rows have, and the rows with others (run on more seeds)."""
+    groups: dict[tuple[int, ...], list[str]] = {}
+    for r in main:
+        groups.setdefault(tuple(r["seeds"]), []).append(r["config"])
+    common = max(groups, key=lambda k: len(groups[k]))
+    others = [
+        f"{', '.join(f'`{c}`' for c in configs)}: {', '.join(map(str, k))}"
+        for k, configs in groups.items()
+        if k != common
+    ]
+    return f"seeds {', '.join(map(str, common))}" + (f" ({'; '.join(others)})" if others else "")
+
+
 def results_markdown(results: dict, folder: Path | None = None) -> str:
     """The README's tables; ``folder`` (the ladder or published folder) adds validation FDE."""
     split = results["splits"][results["meta"]["split"]]
     head = (
         f"{results['meta']['split']} split: {split['routes']} routes, {split['samples']} samples; "
-        f"seeds {', '.join(str(s) for s in results['main'][0]['seeds'])}"
+        f"{seeds_line(results['main'])}"
     )
     sections = [
         head,

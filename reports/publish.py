@@ -108,9 +108,10 @@ def publish(
     seeds: list[int] | None = None,
     checkpoints: list[str] | None = None,
     samples: int = 4,
+    row_seeds: dict[str, list[int]] | None = None,
 ) -> dict:
-    """Copy, re-analyse and build (over ``seeds`` only, when given: every record is copied,
-    the results and report cover those seeds), with the weights-only best checkpoints of
+    """Copy, re-analyse and build (over ``seeds`` only, when given, and the named rows'
+    ``row_seeds``: every record is copied, the results and report cover those seeds), with the weights-only best checkpoints of
     every finished seed of ``checkpoints`` (configs; :mod:`reports.checkpoints`: a ladder
     resumed from the folder on another machine drives and probes them); the summary of
     what was published."""
@@ -137,7 +138,7 @@ def publish(
         copy_curves(ladder, tmp / CURVES)
         for folder in drives:
             copy_records(folder, tmp / folder.name)
-        results = analyze(tmp / "records", split, seeds)
+        results = analyze(tmp / "records", split, seeds, row_seeds)
         write_results(results, tmp / "results.json")
         build_report(
             tmp / "results.json",

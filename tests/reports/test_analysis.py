@@ -10,6 +10,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
+from datamodules.errors import UserError
 from lit_modules.records import record_schema, records_name
 from reports.analysis import RecordsError, analyze, bootstrap_ci, write_results
 
@@ -143,6 +144,48 @@ def test_route_paired_by_hand(records):
         and vc["mean_delta"] == pytest.approx(0.5)
         and vc["wins"] == 1
     )
+
+
+def test_rows_run_on_more_seeds_are_compared_on_the_seeds_they_share(records):
+    """The decisive rows may run on more seeds than the references: each row is tabled over
+    its own seeds, each comparison pairs the seeds both rows share, and without naming
+    them the analysis refuses the uneven ladder."""
+    from reports.__main__ import row_seeds
+    from reports.markdown import seeds_line
+
+    write(records, "plain_wp", 2, [4, 4, 4])
+    write(records, "ru_sidecar", 2, [2, 2, 2])
+    write(records, "wp_student", 2, [5, 5, 5])
+    write(records, "sim_state", 0, [1, 1, 1])
+    write(records, "sim_state", 1, [1, 1, 1])
+    with pytest.raises(RecordsError, match=r"sim_state lacks seeds \[2\].*--row-seeds"):
+        analyze(records)
+    more = row_seeds(["plain_wp=0,1,2", "wp_student=0,1,2", "ru_sidecar=0,1,2"])
+    res = analyze(records, seeds=[0, 1], row_seeds=more)
+    main = {r["config"]: r for r in res["main"]}
+    assert main["plain_wp"]["seeds"] == [0, 1, 2] and main["sim_state"]["seeds"] == [0, 1]
+    # Seed-wise against the baseline: (1/3 + 1/6 + 1/2) / 3 for RU; sim_state (2/3 + 1/2) / 2.
+    assert main["ru_sidecar"]["rel_fde_reduction"] == pytest.approx(1 / 3)
+    assert main["sim_state"]["rel_fde_reduction"] == pytest.approx(7 / 12)
+    rp = {r["config"]: r for r in res["route_paired"]}
+    # Baseline minus RU per route, seeds 0-2: r1 (1.5 + 1 + 2) / 3, r2 (0 - 1 + 2) / 3.
+    assert rp["ru_sidecar"]["seeds"] == [0, 1, 2]
+    assert rp["ru_sidecar"]["mean_delta"] == pytest.approx((1.5 + 1 / 3) / 2)
+    assert rp["sim_state"]["seeds"] == [0, 1] and rp["sim_state"]["mean_delta"] == pytest.approx(
+        1.5
+    )
+    vc = {r["config"]: r for r in res["route_paired_vs_control"]}["ru_sidecar"]
+    # Control minus RU: r1 (1 + 1 + 3) / 3, r2 (0 + 0 + 3) / 3.
+    assert vc["seeds"] == [0, 1, 2] and vc["mean_delta"] == pytest.approx(4 / 3)
+    assert res["meta"]["row_seeds"] == more and res["meta"]["seeds"] == [0, 1]
+    assert seeds_line(res["main"]) == "seeds 0, 1, 2 (`sim_state`: 0, 1)"
+    (records / records_name("ru_sidecar", 2, "test")).unlink()
+    with pytest.raises(RecordsError, match=r"ru_sidecar lacks seeds \[2\]"):
+        analyze(records, seeds=[0, 1], row_seeds=more)
+    with pytest.raises(RecordsError, match=r"names \['fwd_final'\]"):
+        analyze(records, seeds=[0, 1], row_seeds={"fwd_final": [0]})
+    with pytest.raises(UserError, match="plain_wp=0,1,2,3,4"):
+        row_seeds(["plain_wp=0;1"])
 
 
 def test_bootstrap_matches_direct_computation():
