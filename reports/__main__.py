@@ -64,6 +64,12 @@ def main(argv: list[str] | None = None) -> int:
         metavar="CONFIG",
         help="also publish these configs' best checkpoints, weights only (every --seeds)",
     )
+    c.add_argument(
+        "--checkpoint-seeds",
+        type=int,
+        nargs="+",
+        help="publish the checkpoints of these seeds only (default: every finished seed)",
+    )
     c.add_argument("--samples", type=int, default=4, help="test samples stored with them")
     v = sub.add_parser(
         "verify",
@@ -104,6 +110,7 @@ def main(argv: list[str] | None = None) -> int:
             args.checkpoints,
             args.samples,
             row_seeds(args.row_seeds),
+            args.checkpoint_seeds,
         )
         print(
             f"published {done['records']} records files ({done['configs']} configurations, "

@@ -87,16 +87,19 @@ def run_best_checkpoint(ladder: Path, config_id: str, seed: int) -> Path | None:
     return None
 
 
-def best_checkpoints(ladder: Path, configs: list[str]) -> dict[str, Path]:
+def best_checkpoints(
+    ladder: Path, configs: list[str], seeds: list[int] | None = None
+) -> dict[str, Path]:
     """``{published name: the run's best checkpoint}`` over every finished seed of each
-    config; an error naming every missing run."""
+    config (those of ``seeds`` only, when given); an error naming every missing run."""
     found, missing = {}, []
     for cid in configs:
-        done_seeds = sorted(
+        done = [
             int(p.parent.name.removeprefix("seed"))
             for p in (ladder / "runs" / cid).glob("seed*/DONE.json")
-        )
-        for seed in done_seeds or [0]:
+        ]
+        wanted = sorted(s for s in done if seeds is None or s in seeds)
+        for seed in wanted or seeds or [0]:
             best = run_best_checkpoint(ladder, cid, seed)
             if best is None:
                 missing.append(f"{cid} seed {seed}")
@@ -157,11 +160,13 @@ def publish_checkpoints(
     configs: list[str],
     split: str,
     n_samples: int,
+    seeds: list[int] | None = None,
 ) -> list[str]:
-    """Weights-only best checkpoints of every finished seed of ``configs``, their sums and
-    the sample inputs under ``dst``; the published names. Nothing is written over the size
+    """Weights-only best checkpoints of every finished seed of ``configs`` (of ``seeds``
+    only, when given: rows run on more seeds than fit the budget), their sums and the
+    sample inputs under ``dst``; the published names. Nothing is written over the size
     budget."""
-    sources = best_checkpoints(ladder, configs)
+    sources = best_checkpoints(ladder, configs, seeds)
     dst.mkdir(parents=True, exist_ok=True)
     for name, src in sources.items():
         write_weights_only(src, dst / name)
@@ -172,7 +177,8 @@ def publish_checkpoints(
         raise UserError(
             f"{len(sources)} weights-only checkpoints take {total / 1e6:.1f} MB, over the "
             f"{BUDGET_BYTES / 1e6:.0f} MB a results folder may hold",
-            "publish the checkpoints of fewer configs (--checkpoints)",
+            "publish the checkpoints of fewer configs (--checkpoints) or seeds "
+            "(--checkpoint-seeds)",
         )
     write_samples(sample_batch(next(iter(sources.values())), split, n_samples), dst / SAMPLES)
     names = [*sources, SAMPLES]

@@ -109,10 +109,11 @@ def publish(
     checkpoints: list[str] | None = None,
     samples: int = 4,
     row_seeds: dict[str, list[int]] | None = None,
+    checkpoint_seeds: list[int] | None = None,
 ) -> dict:
     """Copy, re-analyse and build (over ``seeds`` only, when given, and the named rows'
     ``row_seeds``: every record is copied, the results and report cover those seeds), with the weights-only best checkpoints of
-    every finished seed of ``checkpoints`` (configs; :mod:`reports.checkpoints`: a ladder
+    every finished seed of ``checkpoints`` (configs; of ``checkpoint_seeds`` only, when given; :mod:`reports.checkpoints`: a ladder
     resumed from the folder on another machine drives and probes them); the summary of
     what was published."""
     from reports.build import build_report
@@ -149,7 +150,9 @@ def publish(
             source=out / "results.json",
         )
         published = (
-            publish_checkpoints(ladder, tmp / CHECKPOINTS, checkpoints, split, samples)
+            publish_checkpoints(
+                ladder, tmp / CHECKPOINTS, checkpoints, split, samples, checkpoint_seeds
+            )
             if checkpoints
             else []
         )

@@ -329,6 +329,10 @@ def test_published_checkpoints_are_weights_only_and_reproduce_their_records(
         source = lad / "runs" / config / f"seed{seed}" / "checkpoints"
         assert (folder / name).stat().st_size < (source / "best.ckpt").stat().st_size
         load_module(folder / name)
+    fewer = tmp_path / "results" / "fewer"  # rows run on more seeds than the budget holds
+    assert reports_main([*args[:4], str(fewer), *args[5:], "--checkpoint-seeds", "1"]) == 0
+    kept = sorted(p.name for p in (fewer / "checkpoints").glob("*.ckpt.xz"))
+    assert kept == ["plain_wp_seed1.ckpt.xz", "ru_sidecar_seed1.ckpt.xz"]
     batch = ck.read_samples(folder / ck.SAMPLES)
     assert len(batch["meta"]["sample_id"]) == 3 and batch["inputs"]["images"].dtype == torch.uint8
     assert reports_main(["verify", "--results", str(dst)]) == 0
