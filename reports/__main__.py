@@ -62,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
         "--checkpoints",
         nargs="+",
         metavar="CONFIG",
-        help="also publish these configs' best checkpoints, weights only (every --seeds)",
+        help="also publish these configs' best checkpoints, weights only (every finished seed)",
     )
     c.add_argument(
         "--checkpoint-seeds",
