@@ -112,10 +112,11 @@ def publish(
     checkpoint_seeds: list[int] | None = None,
 ) -> dict:
     """Copy, re-analyse and build (over ``seeds`` only, when given, and the named rows'
-    ``row_seeds``: every record is copied, the results and report cover those seeds), with the weights-only best checkpoints of
-    every finished seed of ``checkpoints`` (configs; of ``checkpoint_seeds`` only, when given; :mod:`reports.checkpoints`: a ladder
-    resumed from the folder on another machine drives and probes them); the summary of
-    what was published."""
+    ``row_seeds``: every record is copied, the results and report cover those seeds), with
+    the weights-only best checkpoints of every finished seed of ``checkpoints`` (configs; of
+    ``checkpoint_seeds`` only, when given; :mod:`reports.checkpoints`: a ladder resumed from
+    the folder on another machine drives and probes them); the summary of what was
+    published."""
     from reports.build import build_report
     from reports.checkpoints import CHECKPOINTS, publish_checkpoints
 
