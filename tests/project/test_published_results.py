@@ -66,3 +66,27 @@ def test_the_published_checkpoints_reproduce_their_committed_records():
 
     errors = reproduce(CONVERGED)
     assert errors and max(errors.values()) <= TOLERANCE_M
+
+
+README = PUBLISHED.parents[1] / "README.md"
+
+
+@pytest.mark.skipif(
+    not (CONVERGED / "results.json").exists(), reason="no published mini-cpu-v2 results"
+)
+def test_the_readme_headline_tables_are_those_of_the_committed_results():
+    """Every table line of the README's headline is one ``reports markdown`` prints for
+    the committed results, so the front door cannot drift from them as rows land (the
+    line naming the seeds changes while a later row has fewer, so it is not compared)."""
+    from reports.markdown import results_markdown
+
+    text = README.read_text()
+    headline = text[text.index("## Headline result") :].split("\n## ", 1)[0]
+    shown = [line for line in headline.splitlines() if line.startswith(("|", "- `"))]
+    printed = set(
+        results_markdown(
+            json.loads((CONVERGED / "results.json").read_text()), CONVERGED
+        ).splitlines()
+    )
+    assert len(shown) > 10
+    assert [line for line in shown if line not in printed] == []
