@@ -195,7 +195,8 @@ def training_figure(
             if c in slots and points:
                 health_ax.plot(*zip(*points, strict=True), style, color=colour[c], lw=1)
     fde_ax.set_ylabel("validation FDE (m)")
-    fde_ax.legend(fontsize=7, ncol=2)
+    # Below both panels: a full ladder's rows would cover the curves inside them.
+    fig.legend(loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=3, fontsize=7, frameon=False)
     if health_ax is not None:
         health_ax.set_ylabel("slot diversity (solid), own-top-5 Recall (dashed)")
     for ax in (fde_ax, health_ax):
