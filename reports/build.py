@@ -19,7 +19,7 @@ from jinja2 import Environment, FileSystemLoader, select_autoescape
 from datamodules.files import atomic_directory, atomic_write_text
 from lit_modules.drive import RESULTS as DRIVES
 from lit_modules.interfaces import get_interface
-from lit_modules.presets import ALL, Role
+from lit_modules.presets import ALL
 from reports.analysis import (
     BASELINE,
     CONTROL,
@@ -64,14 +64,13 @@ def _names(configs) -> dict[str, str]:
 
 
 def _route_deltas(results) -> dict[str, np.ndarray]:
-    """The shown rows' per-route ΔFDE against the baseline, as the analysis computed it."""
-    rows = {r["config"]: r for r in results["route_paired"]}
-    out = {}
-    oracles = [k for k, r in ALL.items() if r.role is Role.ORACLE]
-    for c in (PRIMARY, CONTROL, "ru_sidecar_teacher", *oracles):
-        if c in rows:
-            out[c] = np.array(list(rows[c]["route_delta"].values()), dtype=float)
-    return out
+    """Every trained row's per-route ΔFDE against the baseline, as the analysis computed
+    it (a parameter-free reference's metres-wide spread would set the figure's scale)."""
+    return {
+        r["config"]: np.array(list(r["route_delta"].values()), dtype=float)
+        for r in results["route_paired"]
+        if r["config"] not in ALL or get_interface(ALL[r["config"]].interface).trainable
+    }
 
 
 def _picks(fde: np.ndarray, per_kind: int) -> list[tuple[str, int]]:

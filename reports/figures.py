@@ -27,32 +27,46 @@ def _save(fig, path: Path) -> None:
     plt.close(fig)
 
 
+def row_colours(names: dict[str, str]) -> dict[str, tuple]:
+    """One colour per row, in the report's row order, so that a row keeps its colour in
+    every figure (tab10 first, then tab20's paler half: distinct for 20 rows)."""
+    palette = [*plt.cm.tab10.colors, *plt.cm.tab20.colors[1::2]]
+    return {c: palette[i % len(palette)] for i, c in enumerate(names)}
+
+
+def _legend_below(fig, ncol: int = 3) -> None:
+    """The figure's legend under its panels: a full ladder's rows would cover the lines."""
+    fig.legend(loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=ncol, fontsize=7, frameon=False)
+
+
 def horizon_figure(horizon: dict[str, list[float]], names: dict[str, str], path: Path) -> None:
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    colour = row_colours({**names, **{c: c for c in horizon if c not in names}})
     for c, values in horizon.items():
         t = [float(n[3:-1]) for n in horizon_names(len(values))]
         style = "--" if names.get(c, c).endswith("†") else "-"
-        ax.plot(t, values, style, marker="o", ms=3, label=names.get(c, c))
+        ax.plot(t, values, style, marker="o", ms=3, color=colour[c], label=names.get(c, c))
     ax.set_xlabel("horizon (s)")
     ax.set_ylabel("L2 error (m)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, ncol=2)
+    _legend_below(fig, ncol=2)
     _save(fig, path)
 
 
 def route_delta_figure(deltas: dict[str, np.ndarray], names: dict[str, str], path: Path) -> None:
-    fig, ax = plt.subplots(figsize=(7.5, 4.2))
-    finite = [d[np.isfinite(d)] for d in deltas.values() if len(d)]
-    if finite:
-        lo, hi = min(float(d.min()) for d in finite), max(float(d.max()) for d in finite)
-        bins = np.linspace(lo, hi if hi > lo else lo + 1.0, 30)
-        for c, d in deltas.items():
-            ax.hist(d[np.isfinite(d)], bins=bins, alpha=0.45, label=names.get(c, c))
+    """Each row's per-route ΔFDE against the baseline: a box and the routes as points, one
+    line per row (overlaid histograms stop being readable past a few rows)."""
+    shown = {c: d[np.isfinite(d)] for c, d in deltas.items() if np.isfinite(d).any()}
+    fig, ax = plt.subplots(figsize=(7.5, 1.2 + 0.38 * max(len(shown), 1)))
+    colour = row_colours({**names, **{c: c for c in shown if c not in names}})
+    rng = np.random.default_rng(0)  # the points' vertical jitter only
+    for i, (c, d) in enumerate(reversed(shown.items())):
+        ax.boxplot(d, positions=[i], orientation="horizontal", widths=0.6, showfliers=False)
+        ax.plot(d, i + rng.uniform(-0.18, 0.18, len(d)), ".", ms=3, color=colour[c], alpha=0.7)
+    ax.set_yticks(range(len(shown)), [names.get(c, c) for c in reversed(shown)], fontsize=7)
     ax.axvline(0.0, color="k", lw=0.8)
     ax.set_xlabel("route ΔFDE vs plain baseline (m), positive = better")
-    ax.set_ylabel("routes")
-    if deltas:
-        ax.legend(fontsize=7)
+    ax.grid(alpha=0.3, axis="x")
     _save(fig, path)
 
 
@@ -177,8 +191,7 @@ def training_figure(
     slots = {c for (c, _), rows in curves.items() if any(HEALTH[0] in r for r in rows)}
     fig, axes = plt.subplots(1, 2 if slots else 1, figsize=(11 if slots else 7.5, 4.2))
     fde_ax, health_ax = (axes[0], axes[1]) if slots else (axes, None)
-    palette = [*plt.cm.tab10.colors, *plt.cm.tab20.colors[1::2]]  # distinct first, then paler
-    colour = {c: palette[i % len(palette)] for i, c in enumerate(configs)}
+    colour = row_colours({**names, **{c: c for c in configs if c not in names}})
     for (c, seed), rows in sorted(curves.items()):
         label = names.get(c, c) if seed == first_seed[c] else None
         fde_ax.plot(
@@ -195,8 +208,7 @@ def training_figure(
             if c in slots and points:
                 health_ax.plot(*zip(*points, strict=True), style, color=colour[c], lw=1)
     fde_ax.set_ylabel("validation FDE (m)")
-    # Below both panels: a full ladder's rows would cover the curves inside them.
-    fig.legend(loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=3, fontsize=7, frameon=False)
+    _legend_below(fig)
     if health_ax is not None:
         health_ax.set_ylabel("slot diversity (solid), own-top-5 Recall (dashed)")
     for ax in (fde_ax, health_ax):
