@@ -4,6 +4,7 @@ bird's-eye view of the actors."""
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
 
 import matplotlib
@@ -16,6 +17,7 @@ from matplotlib.patches import Polygon
 from datamodules.constants import ActorColumn
 from datamodules.lmdrive.conventions import CAMERA_RIG, VIEWS, box_corners, project_to_image
 from lit_modules.metrics import horizon_names
+from lit_modules.presets import ALL
 
 GT, PRED, SIDECAR, MODEL = "#1b9e4b", "#d62728", "#ff8c00", "#1f5fbf"
 HEALTH = ("val_actor/slot_diversity", "val_actor/recall@5_own")  # the curves' slot health
@@ -27,11 +29,14 @@ def _save(fig, path: Path) -> None:
     plt.close(fig)
 
 
-def row_colours(names: dict[str, str]) -> dict[str, tuple]:
-    """One colour per row, in the report's row order, so that a row keeps its colour in
-    every figure (tab10 first, then tab20's paler half: distinct for 20 rows)."""
+def row_colours(configs: Iterable[str]) -> dict[str, tuple]:
+    """One colour per row, fixed by the ladder's row order (then any other row), so that a
+    row has the same colour in every figure of every report (tab10 first, then tab20's
+    paler half: distinct for 20 rows)."""
     palette = [*plt.cm.tab10.colors, *plt.cm.tab20.colors[1::2]]
-    return {c: palette[i % len(palette)] for i, c in enumerate(names)}
+    configs = list(configs)
+    order = [*ALL, *(c for c in configs if c not in ALL)]
+    return {c: palette[order.index(c) % len(palette)] for c in configs}
 
 
 def _legend_below(fig, ncol: int = 3) -> None:
@@ -41,7 +46,7 @@ def _legend_below(fig, ncol: int = 3) -> None:
 
 def horizon_figure(horizon: dict[str, list[float]], names: dict[str, str], path: Path) -> None:
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
-    colour = row_colours({**names, **{c: c for c in horizon if c not in names}})
+    colour = row_colours(horizon)
     for c, values in horizon.items():
         t = [float(n[3:-1]) for n in horizon_names(len(values))]
         style = "--" if names.get(c, c).endswith("†") else "-"
@@ -58,7 +63,7 @@ def route_delta_figure(deltas: dict[str, np.ndarray], names: dict[str, str], pat
     line per row (overlaid histograms stop being readable past a few rows)."""
     shown = {c: d[np.isfinite(d)] for c, d in deltas.items() if np.isfinite(d).any()}
     fig, ax = plt.subplots(figsize=(7.5, 1.2 + 0.38 * max(len(shown), 1)))
-    colour = row_colours({**names, **{c: c for c in shown if c not in names}})
+    colour = row_colours(shown)
     rng = np.random.default_rng(0)  # the points' vertical jitter only
     for i, (c, d) in enumerate(reversed(shown.items())):
         ax.boxplot(d, positions=[i], orientation="horizontal", widths=0.6, showfliers=False)
@@ -191,7 +196,7 @@ def training_figure(
     slots = {c for (c, _), rows in curves.items() if any(HEALTH[0] in r for r in rows)}
     fig, axes = plt.subplots(1, 2 if slots else 1, figsize=(11 if slots else 7.5, 4.2))
     fde_ax, health_ax = (axes[0], axes[1]) if slots else (axes, None)
-    colour = row_colours({**names, **{c: c for c in configs if c not in names}})
+    colour = row_colours(configs)
     for (c, seed), rows in sorted(curves.items()):
         label = names.get(c, c) if seed == first_seed[c] else None
         fde_ax.plot(

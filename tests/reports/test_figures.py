@@ -9,12 +9,14 @@ from reports.build import _route_deltas
 from reports.figures import route_delta_figure, row_colours
 
 
-def test_every_row_of_the_full_ladder_gets_its_own_colour_in_ladder_order():
-    names = {c: row.name for c, row in ALL.items()}
-    colours = row_colours(names)
-    assert list(colours) == list(names)
-    assert len(set(colours.values())) == len(names)
-    assert row_colours({"b": "B", "a": "A"})["b"] == row_colours({"x": "X"})["x"]
+def test_every_row_of_the_full_ladder_has_its_own_colour_whatever_the_report_shows():
+    colours = row_colours(ALL)
+    assert list(colours) == list(ALL)
+    assert len(set(colours.values())) == len(ALL)
+    assert row_colours(["ru_sidecar", "wp_student"])["ru_sidecar"] == colours["ru_sidecar"]
+    other = row_colours(["custom", "plain_wp"])
+    assert other["plain_wp"] == colours["plain_wp"]
+    assert other["custom"] not in colours.values()
 
 
 def test_the_route_figure_leaves_out_parameter_free_rows_and_grows_with_the_rows(tmp_path):
