@@ -61,6 +61,8 @@ class LadderRow:
             baseline (RU-sidecar rows: the matched waypoint student of the same teacher
             regime), or ``None``.
         in_paper: a row of the paper's table (the others are references reported with it).
+        ablates: the full recipe this row removes one loss from (the targeted ablations),
+            paired against it in the route-paired comparison of what the loss is worth.
     """
 
     id: str
@@ -71,6 +73,7 @@ class LadderRow:
     teacher: str = "none"
     control: str | None = None
     in_paper: bool = True
+    ablates: str | None = None
 
     @property
     def needs_teacher(self) -> bool:
@@ -118,6 +121,7 @@ _ROWS = (
         Role.STUDENT,
         {**RU, "dyn": 0.0, "fwd": 0.5},
         control="wp_student",
+        ablates="ru_sidecar",
     ),
     LadderRow(
         "ru_no_sel",
@@ -126,6 +130,7 @@ _ROWS = (
         Role.STUDENT,
         {**RU, "sel": 0.0, "fwd": 0.5},
         control="wp_student",
+        ablates="ru_sidecar",
     ),
     LadderRow(
         "ru_sidecar_teacher",

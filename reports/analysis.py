@@ -474,14 +474,24 @@ def converged_label(row: dict) -> str:
     return f"{sum(known)}/{len(known)}" if known else "–"
 
 
-def controls_of(a: Aligned) -> list[tuple[str, str]]:
-    """(row, its matched control) from the ladder table, where both have records of a
-    seed they share."""
+def paired_against(a: Aligned, against: str) -> list[dict]:
+    """The route-paired comparison of every row with the row its ``against`` field names."""
     return [
-        (c, ALL[c].control)
-        for c in a.order
-        if c in ALL and ALL[c].control in a.seeds and shared_seeds(a.seeds, c, ALL[c].control)
+        paired(a.sets, c, ref, shared_seeds(a.seeds, c, ref), a.route_idx, a.route_names)
+        for c, ref in pairs_of(a, against)
     ]
+
+
+def pairs_of(a: Aligned, against: str) -> list[tuple[str, str]]:
+    """(row, the row it is read against) from the ladder table's ``against`` field
+    (``control``: its matched control; ``ablates``: the full recipe it removes a loss from),
+    where both have records of a seed they share."""
+    out = []
+    for c in a.order:
+        other = getattr(ALL[c], against) if c in ALL else None
+        if other in a.seeds and shared_seeds(a.seeds, c, other):
+            out.append((c, other))
+    return out
 
 
 def slices_table(a: Aligned) -> list[dict]:
@@ -678,10 +688,8 @@ def analyze(
             for c in a.order
             if c != BASELINE
         ],
-        "route_paired_vs_control": [
-            paired(a.sets, c, ctrl, shared_seeds(a.seeds, c, ctrl), a.route_idx, a.route_names)
-            for c, ctrl in controls_of(a)
-        ],
+        "route_paired_vs_control": paired_against(a, "control"),
+        "route_paired_vs_full": paired_against(a, "ablates"),
         "slices": slices_table(a),
         "interactions": interactions_table(a),
         "actor_count_slices": actor_count_table(a),

@@ -281,6 +281,12 @@ def _tables(results: dict, names: dict, configs: list[str]) -> dict:
             results["route_paired_vs_control"],
             "route-paired-control-table",
         ),
+        (
+            "Targeted ablations against the full RU-sidecar recipe (Δ < 0: what the removed "
+            "loss was worth)",
+            results.get("route_paired_vs_full", []),
+            "route-paired-ablation-table",
+        ),
     ]
     return {
         "meta": results["meta"],

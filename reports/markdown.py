@@ -75,7 +75,11 @@ def paired_table(results: dict) -> str:
         "| paper mean ΔFDE | paper CI | paper wins |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    rows = [*results["route_paired"], *results["route_paired_vs_control"]]
+    rows = [
+        *results["route_paired"],
+        *results["route_paired_vs_control"],
+        *results.get("route_paired_vs_full", []),
+    ]
     for r in rows:
         p = PAPER_PAIRED.get(r["config"]) if r["baseline"] == BASELINE else None
         name = ALL[r["config"]].name if r["config"] in ALL else r["config"]

@@ -146,6 +146,34 @@ def test_route_paired_by_hand(records):
     )
 
 
+def test_a_targeted_ablation_is_paired_against_the_full_recipe_it_removes_a_loss_from(records):
+    from reports.build import build_report
+    from reports.markdown import paired_table
+
+    write(records, "ru_no_dyn", 0, [2, 3, 2])
+    write(records, "ru_no_dyn", 1, [1, 3, 4])
+    res = analyze(records)
+    (full,) = res["route_paired_vs_full"]
+    # Full minus ablation per route: seed 0 r1 1.5 - 2.5, r2 3 - 2; seed 1 r1 1 - 2, r2 3 - 4.
+    assert (full["config"], full["baseline"], full["seeds"]) == ("ru_no_dyn", "ru_sidecar", [0, 1])
+    assert full["route_delta"] == {"r1": pytest.approx(-1.0), "r2": pytest.approx(0.0)}
+    assert full["mean_delta"] == pytest.approx(-0.5) and full["wins"] == 0
+    vc = {r["config"]: r for r in res["route_paired_vs_control"]}
+    assert vc["ru_no_dyn"]["baseline"] == "wp_student"  # still read against its control too
+    assert vc["ru_no_dyn"]["mean_delta"] == pytest.approx(0.0)
+    assert "| RU-sidecar, no actor-future loss | `ru_sidecar` | -0.500 |" in paired_table(res)
+    write_results(res, records / "out" / "results.json")
+    html = build_report(
+        records / "out" / "results.json", records, records / "out" / "site", gallery=0
+    )
+    assert 'id="route-paired-ablation-table"' in html.read_text()
+    del res["route_paired_vs_full"]  # a results.json written before the comparison existed
+    assert "`ru_sidecar` | -0.500" not in paired_table(res)
+    write_results(res, records / "out" / "old.json")
+    html = build_report(records / "out" / "old.json", records, records / "out" / "old", gallery=0)
+    assert "route-paired-ablation-table" not in html.read_text()
+
+
 def test_rows_run_on_more_seeds_are_compared_on_the_seeds_they_share(records):
     """The decisive rows may run on more seeds than the references: each row is tabled over
     its own seeds, each comparison pairs the seeds both rows share, and without naming
