@@ -10,7 +10,8 @@ the limit), so the error paths are loaded as well as the forward. Valid bodies a
 from the model's own contract (``/models``), a share ``--multipart`` sent as forms.
 The report counts answers by status, 5xx and dropped connections (both must be zero),
 latency percentiles of the valid requests, and, given the server's ``--pid``, its resident
-memory after a warm-up and after the run. Exit status 1 when any 5xx or dropped connection.
+memory after a warm-up, every 10 s of the run and after it (its growth: the last third's
+median over the first third's). Exit status 1 when any 5xx or dropped connection.
 """
 
 from __future__ import annotations
@@ -159,6 +160,20 @@ class LoadReport:
     latencies: list[float] = field(default_factory=list)
     rss_before: int | None = None
     rss_after: int | None = None
+    rss_samples: list[int] = field(default_factory=list)
+
+    @property
+    def rss_growth(self) -> float | None:
+        """The median of the last third of the run's memory samples over that of the first
+        third: a leak grows it, while one reading's ±1 % swing from the allocator does not
+        (the before/after ratio when too few samples were taken)."""
+        n = len(self.rss_samples) // 3
+        if n:
+            first, last = self.rss_samples[:n], self.rss_samples[-n:]
+            return float(np.median(last) / np.median(first))
+        if self.rss_before and self.rss_after:
+            return self.rss_after / self.rss_before
+        return None
 
     @property
     def server_errors(self) -> int:
@@ -189,6 +204,7 @@ class LoadReport:
             out["server_rss_mb_before"] = round(self.rss_before / 2**20, 1)
             out["server_rss_mb_after"] = round(self.rss_after / 2**20, 1)
             out["server_rss_ratio"] = round(self.rss_after / self.rss_before, 3)
+            out["server_rss_growth"] = round(self.rss_growth, 3)
         return out
 
 
@@ -202,12 +218,13 @@ def run_load(
     seed: int = 0,
     multipart: float = 0.3,
     max_body_bytes: int | None = None,
+    rss_every_s: float = 10.0,
 ) -> LoadReport:
     """Load ``url`` for ``seconds`` with ``concurrency`` clients, after a warm-up of the same
     mix (so that the server's memory "before" already holds its batch buffers). A share
     ``invalid`` of the requests is hostile (every kind of :data:`HOSTILE`; ``oversize``
     only given the server's ``max_body_bytes``), a share ``multipart`` of the valid ones
-    multipart."""
+    multipart. With the server's ``pid``, its memory is sampled every ``rss_every_s``."""
     with httpx.Client(base_url=url, timeout=120) as client:
         contract = client.get("/models").raise_for_status().json()["models"][0]["inputs"]
     body = valid_body(contract["views"], contract["history"])
@@ -219,9 +236,22 @@ def run_load(
     _phase(url, mix, LoadReport(warmup_s, concurrency), seed + 1)
     report = LoadReport(seconds=seconds, concurrency=concurrency)
     report.rss_before = rss_bytes(pid) if pid else None
+    done = threading.Event()
+    sampler = threading.Thread(target=_sample_rss, args=(pid, report, rss_every_s, done))
+    if pid:
+        sampler.start()
     _phase(url, mix, report, seed)
+    done.set()
+    if pid:
+        sampler.join()
     report.rss_after = rss_bytes(pid) if pid else None
     return report
+
+
+def _sample_rss(pid: int, report: LoadReport, every_s: float, done: threading.Event) -> None:
+    """The server's resident memory every ``every_s`` seconds until ``done``."""
+    while not done.wait(every_s):
+        report.rss_samples.append(rss_bytes(pid))
 
 
 @dataclass(frozen=True)

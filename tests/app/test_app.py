@@ -21,7 +21,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
-from app.loadtest import claimed_png, encoded_image
+from app.loadtest import LoadReport, claimed_png, encoded_image
 from app.service import TOKEN_ENV, create_app
 from datamodules.samples import build_inputs
 from lit_modules.checkpoint import load_module
@@ -546,3 +546,13 @@ def test_path_traversal_on_the_wire_finds_nothing_and_the_test_catches_a_naive_r
     with _serving(naive) as port:
         leaked = [t for t in TRAVERSALS if b"root:" in _raw_get(port, t)[1]]
     assert leaked, "the planted naive route leaked nothing: the check cannot fail"
+
+
+def test_memory_growth_compares_the_run_s_last_third_with_its_first():
+    steady = LoadReport(60, 16, rss_samples=[100, 102, 98, 101, 103, 99])
+    assert steady.rss_growth == pytest.approx(1.0)  # medians 101 and 101: a swing, no trend
+    leak = LoadReport(60, 16, rss_samples=[100, 101, 102, 103, 104, 105])
+    assert leak.rss_growth == pytest.approx(104.5 / 100.5)
+    few = LoadReport(60, 16, rss_before=100, rss_after=103, rss_samples=[101, 102])
+    assert few.rss_growth == pytest.approx(1.03)
+    assert LoadReport(60, 16).rss_growth is None

@@ -253,7 +253,8 @@ def test_a_soak_of_mixed_and_hostile_load_gets_no_5xx_and_the_server_does_not_gr
     (decompression bomb, GIF, booleans for numbers, an extra part, bodies over the limit,
     broken base64 and JSON...). No 5xx, no dropped connection, every request answered the
     documented status, and the server's resident memory grows by at most 2 % after the
-    warm-up."""
+    warm-up: the median of the last third of its samples against the first third's, since
+    one reading swings by ±1 % under load with no trend (measured over nine minutes)."""
     import httpx
 
     from app.loadtest import HOSTILE, run_load
@@ -295,4 +296,4 @@ def test_a_soak_of_mixed_and_hostile_load_gets_no_5xx_and_the_server_does_not_gr
     assert report.unexpected == 0, summary
     assert set(summary["kinds"]) == {*HOSTILE, "json", "multipart"}, summary
     assert summary["kinds"]["multipart"] > 10 and summary["statuses"]["413"] > 0, summary
-    assert report.rss_after <= 1.02 * report.rss_before, summary
+    assert len(report.rss_samples) >= 3 and report.rss_growth <= 1.02, summary
