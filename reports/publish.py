@@ -14,7 +14,8 @@ files already there (``README.md``, ``recipe.md``, ``probe.json`` and the recipe
 ``search/`` curves) are kept.
 
 The published folder keeps the ladder's own layout for what the ladder needs to resume —
-``records/``, the runs' ``DONE.json`` markers and the teacher export (beside them each
+``records/``, the runs' ``DONE.json`` markers, the teacher export and the per-drive results
+of a closed-loop suite not yet finished (beside them each
 finished run's validation curve, ``curves/``: :mod:`reports.curves`) — so a ladder
 interrupted on one machine continues on another from a copy of it: finished runs are
 skipped and no test split is evaluated twice.
@@ -87,11 +88,25 @@ def copy_records(src: Path, dst: Path) -> int:
     return n
 
 
+def unfinished_drives(ladder: Path) -> list[Path]:
+    """The per-drive results (``<suite folder>/<driver>/<unit>.json``) of every driver whose
+    suite has no records file yet: a drive cut off mid-suite goes on from them. A finished
+    suite's records hold the same rows, so its per-drive files stay behind."""
+    return sorted(
+        path
+        for folder in SUITES.values()
+        for driver in sorted((ladder / folder).glob("*"))
+        if driver.is_dir() and not (ladder / folder / f"{driver.name}.parquet").exists()
+        for path in driver.glob("*.json")
+    )
+
+
 def copy_ladder_state(ladder: Path, dst: Path) -> int:
-    """The runs' ``DONE.json`` markers and the teacher export, at their ladder paths: what a
-    ladder resumed from a copy of ``dst`` needs to skip finished work."""
+    """The runs' ``DONE.json`` markers, the teacher export and the unfinished drives'
+    results, at their ladder paths: what a ladder resumed from a copy of ``dst`` needs to
+    skip finished work."""
     markers = sorted((ladder / "runs").glob(f"*/seed*/{DONE}"))
-    for path in markers:
+    for path in [*markers, *unfinished_drives(ladder)]:
         target = dst / path.relative_to(ladder)
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(path, target)

@@ -158,6 +158,28 @@ def test_publish_needs_one_clean_commit_and_reproduces_the_results(ladder, tmp_p
     assert published["main"] == json.loads(json.dumps(analyze(lad / "records", "test")["main"]))
 
 
+def test_only_the_unfinished_drives_per_drive_results_travel_with_the_ladder_state(tmp_path):
+    """A suite whose records file is written is carried by that file; one cut off mid-way
+    is carried by its per-drive results, so a copy resumes it instead of driving again."""
+    from reports.publish import copy_ladder_state
+
+    lad, dst = tmp_path / "ladder", tmp_path / "published"
+    for rel in (
+        "closed_loop/plain_wp_seed0/r1.json",
+        "closed_loop/plain_wp_seed0/r2.json",
+        "closed_loop_scripted/plain_wp_seed0/cut_in_00.json",
+        "closed_loop_scripted/expert/cut_in_00.json",
+    ):
+        (lad / rel).parent.mkdir(parents=True, exist_ok=True)
+        (lad / rel).write_text('{"driving_score": 100.0}')
+    (lad / "closed_loop" / "plain_wp_seed0.parquet").write_bytes(b"records")
+    (lad / "closed_loop_scripted" / "expert.parquet").write_bytes(b"records")
+    assert copy_ladder_state(lad, dst) == 0  # no run markers
+    carried = sorted(str(p.relative_to(dst)) for p in dst.rglob("*.json"))
+    assert carried == ["closed_loop_scripted/plain_wp_seed0/cut_in_00.json"]
+    assert (dst / carried[0]).read_text() == '{"driving_score": 100.0}'
+
+
 def test_a_ladder_resumes_from_its_published_folder(ladder, tmp_path, capsys):
     """The published folder keeps the ladder's layout for resuming: a ladder started on a
     copy of it trains and evaluates nothing again (the test split stays evaluated once),
