@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import sys
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
@@ -77,8 +78,21 @@ def map_jobs(
         for job in jobs:
             yield fn(job)
     else:
+        check_spawnable(fn)
         with mp.get_context("spawn").Pool(engine.workers, initializer=initializer) as pool:
             yield from pool.imap_unordered(fn, jobs)
+
+
+def check_spawnable(fn: Callable) -> None:
+    """Refuse a job function that spawned workers cannot import: one defined in a package's
+    ``__main__`` run with ``python -m`` (multiprocessing re-imports a plain script's main
+    module in its workers, but never a package's ``__main__``, so every worker would fail)."""
+    main = getattr(sys.modules.get("__main__"), "__spec__", None)
+    if fn.__module__ == "__main__" and main is not None and main.name.endswith(".__main__"):
+        raise DataError(
+            f"{fn.__qualname__} is defined in {main.name}, which worker processes cannot import",
+            "define the job function in an importable module of the package",
+        )
 
 
 def _call(fn: Callable[[Any], dict], job: Any, initializer: Callable[[], None] | None) -> dict:

@@ -36,6 +36,7 @@ from lit_modules.drive.infractions import (
     driving_score,
     penalty,
 )
+from lit_modules.drive.jobs import write_webp
 
 
 def test_pid_and_controller_by_hand():
@@ -534,7 +535,7 @@ def test_the_report_shows_the_scenario_suite_paths_and_videos(ladder, tmp_path):
     )
     frames = [Image.new("RGB", (32, 24), (10 * i, 0, 0)) for i in range(4)]
     (routes / "ru_sidecar_seed0").mkdir(exist_ok=True)
-    drive_cli.write_webp(frames, routes / "ru_sidecar_seed0" / "a.webp")
+    write_webp(frames, routes / "ru_sidecar_seed0" / "a.webp")
     suite = lad / "closed_loop_scenarios"
     seed0 = [_scenario("a", "red_light", True), _scenario("a", "braking_lead", False)]
     seed1 = [_scenario("a", "red_light", False), _scenario("a", "braking_lead", False)]
