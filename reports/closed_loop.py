@@ -100,7 +100,9 @@ def wilson_ci(successes: int, trials: int, z: float = 1.959964) -> tuple[float, 
     half = (
         z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / (1 + z * z / trials)
     )
-    return centre - half, centre + half
+    # Clipped: at 0 or n successes the bound is 0 or 1 exactly, which rounding can overshoot
+    # (a table then reads "-0 %").
+    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def _spearman(a: np.ndarray, b: np.ndarray) -> float | None:

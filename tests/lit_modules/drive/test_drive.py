@@ -436,6 +436,20 @@ def test_route_score_correlation_ranks_tied_scores_alike_in_any_order():
     assert _spearman(fde, np.full(4, 100.0)) is None  # every drive scored alike
 
 
+def test_wilson_interval_by_hand_and_at_its_bounds():
+    """No success in 18 (the red-light runners of one seed) reads [0, 17.6] %, never a
+    negative lower bound that prints as "-0 %"; all 18 reads [82.4, 100] %."""
+    from reports.closed_loop import wilson_ci
+
+    z2 = 1.959964**2
+    assert wilson_ci(0, 18) == (0.0, pytest.approx(z2 / (18 + z2)))
+    assert wilson_ci(18, 18) == (pytest.approx(18 / (18 + z2)), 1.0)
+    assert math.copysign(1.0, wilson_ci(0, 18)[0]) == 1.0
+    assert f"{100 * wilson_ci(0, 18)[0]:.0f}" == "0"
+    assert wilson_ci(5, 20) == pytest.approx((0.1119, 0.4687), abs=1e-4)
+    assert all(math.isnan(x) for x in wilson_ci(0, 0))
+
+
 def _write_log(route: Path, frames: list[tuple[dict, dict]]) -> None:
     for folder in ("measurements", "sim_state"):
         (route / folder).mkdir(parents=True)
