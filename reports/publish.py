@@ -42,15 +42,18 @@ from reports.probes import PROBES
 # What publishing keeps of the output folder: the hand-written files and the recipe search.
 KEPT = ("README.md", "recipe.md", PROBES, "search")
 PROVENANCE_KEYS = ("train_provenance", "eval_provenance", "drive_provenance")
+# The closed loop is one commit of its own: its records also carry the provenance of the
+# checkpoints they drove, which was checked with the ladder's records.
+DRIVE_KEYS = ("drive_provenance",)
 
 
-def revisions(folder: Path) -> dict[str, set[str]]:
-    """``{git revision: {records files}}`` over every provenance entry of the Parquet files
-    in ``folder`` (and its closed-loop subfolders)."""
+def revisions(folder: Path, keys: tuple[str, ...] = PROVENANCE_KEYS) -> dict[str, set[str]]:
+    """``{git revision: {records files}}`` over the ``keys`` provenance entries of the
+    Parquet files in ``folder``."""
     out: dict[str, set[str]] = {}
     for path in sorted(folder.glob("*.parquet")):
         meta = pq.read_schema(path).metadata or {}
-        for key in PROVENANCE_KEYS:
+        for key in keys:
             entry = json.loads(meta.get(key.encode()) or b"{}")
             if entry:  # a parameter-free reference has no training provenance: "{}"
                 rev = entry.get("git_revision", "unknown")
@@ -58,19 +61,21 @@ def revisions(folder: Path) -> dict[str, set[str]]:
     return out
 
 
-def check_one_clean_revision(folders: list[Path]) -> str:
-    """The one clean revision every record names; an error naming the others otherwise."""
+def check_one_clean_revision(
+    folders: list[Path],
+    keys: tuple[str, ...] = PROVENANCE_KEYS,
+    fix: str = "run the whole ladder from a clean worktree at one commit (git worktree add)",
+) -> str:
+    """The one clean revision every record names under ``keys``; an error naming the
+    others otherwise."""
     found: dict[str, set[str]] = {}
     for folder in folders:
-        for rev, files in revisions(folder).items():
+        for rev, files in revisions(folder, keys).items():
             found.setdefault(rev, set()).update(f"{folder.name}/{f}" for f in files)
     bad = {r: f for r, f in found.items() if r.endswith("+dirty") or r == "unknown"}
     if bad or len(found) != 1:
         detail = "; ".join(f"{r}: {', '.join(sorted(f)[:3])}" for r, f in sorted(found.items()))
-        raise UserError(
-            f"the records do not come from one clean commit ({detail})",
-            "run the whole ladder from a clean worktree at one commit (git worktree add)",
-        )
+        raise UserError(f"the records do not come from one clean commit ({detail})", fix)
     return next(iter(found))
 
 
@@ -141,7 +146,10 @@ def publish(
         raise UserError(f"{records} holds no records", "run the ladder first")
     drives = [ladder / f for f in SUITES.values() if any((ladder / f).glob("*.parquet"))]
     revision = check_one_clean_revision([records])
-    drive_revision = check_one_clean_revision(drives) if drives else None
+    drive_revision = None
+    if drives:
+        again = "drive every checkpoint and reference from a clean worktree at one commit"
+        drive_revision = check_one_clean_revision(drives, DRIVE_KEYS, again)
     with atomic_directory(out) as tmp:
         for name in KEPT:  # first: the analysis reads the probes
             if (out / name).is_dir():

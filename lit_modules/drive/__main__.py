@@ -12,6 +12,11 @@ per route or scenario (driving score, route completion, penalty, ending, success
 metres outside the lanes, every infraction with its time and place, the driven and the
 logged path; for scenarios the ability, onset and takeover) with the driver's config and provenance in its metadata. ``--record-video`` also
 writes each model drive's front view as an animated WebP beside its JSON row.
+
+Every drive runs in a worker process, even with ``--workers 1``: a drive whose process dies
+(a simulator crash) is run once more alone, then named as failed; the others go on, a
+driver's suite records are written only once all its drives are on disk, and the command
+ends with an error that lists the failed drives (a rerun retries just those).
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from datamodules.constants import HISTORY_STRIDE
-from datamodules.errors import command
+from datamodules.errors import DataError, command
 from datamodules.files import atomic_write
 from datamodules.parallel import Engine, map_jobs
 from lit_modules.checkpoint import run_datamodule
@@ -148,9 +153,15 @@ def main(argv: list[str] | None = None) -> int:
     if "scripted" in args.suite:
         planned = scripted_suite(routes, args, warm)
         units["scripted"] = [(s.route, s.name, s) for s in planned]
+    failed = []
     for suite in args.suite:
         if suite in units:
-            drive_suite(suite, units[suite], drivers, described, limits, args)
+            failed += drive_suite(suite, units[suite], drivers, described, limits, args)
+    if failed:
+        raise DataError(
+            f"{len(failed)} drives failed and have no record: {', '.join(failed)}",
+            "the drives that finished are kept; rerun the same command to retry the rest",
+        )
     return 0
 
 
@@ -182,8 +193,10 @@ def scripted_suite(routes: list[Path], args, warm: int) -> list[ScriptedScenario
     return planned
 
 
-def drive_suite(suite: str, units: list, drivers: list, described: dict, limits, args) -> None:
-    """Drive every (driver, route or scenario) not yet on disk, then write the records."""
+def drive_suite(suite: str, units: list, drivers: list, described: dict, limits, args) -> list[str]:
+    """Drive every (driver, route or scenario) not yet on disk, each in a worker process
+    (a simulator crash loses that drive only), then write the records of each driver whose
+    every drive is on disk. Returns the drives that failed, as ``driver/unit``."""
     folder = args.out / SUITES[suite]
     jobs = []
     for driver in drivers:
@@ -201,18 +214,23 @@ def drive_suite(suite: str, units: list, drivers: list, described: dict, limits,
                     job_limits = replace(own, start_frame=start, length_m=scenario.length_m)
                 jobs.append(DriveJob(route, driver, job_limits, target, scenario))
     print(f"{suite}: {len(drivers)} drivers x {len(units)}; {len(jobs)} to drive")
-    for row in map_jobs(drive_job, jobs, Engine(args.workers)):
+    failed = []
+    for row in map_jobs(drive_job, jobs, Engine(args.workers, isolate=True)):
+        if row.get("status") == "failed":
+            job = row["job"]
+            failed.append(f"{job.out.parent.name}/{job.out.stem}")
+            print(f"{failed[-1]}: failed, {row['error']}")
+            continue
         print(
             f"{row.get('scenario', row['route'])}: {row['ending']}, score {row['driving_score']:.1f}"
         )
     for driver in drivers:
         name, meta = described[driver]
-        rows = [
-            json.loads(path.read_text())
-            for _, unit, _ in units
-            if (path := folder / name / f"{unit}.json").exists()
-        ]
-        if rows:
+        paths = [folder / name / f"{unit}.json" for _, unit, _ in units]
+        rows = [json.loads(path.read_text()) for path in paths if path.exists()]
+        if len(rows) < len(paths):
+            print(f"{name} ({suite}): {len(paths) - len(rows)} drives missing; no records written")
+        elif rows:
             records = write_records(folder, name, meta, rows)
             mean = sum(r["driving_score"] for r in rows) / len(rows)
             done = sum(r["ending"] == "completed" for r in rows)
@@ -220,7 +238,7 @@ def drive_suite(suite: str, units: list, drivers: list, described: dict, limits,
             if suite == "scenarios":
                 line += f", success {sum(r['success'] for r in rows)}/{len(rows)}"
             print(f"{line}; {records}")
-    return 0
+    return failed
 
 
 if __name__ == "__main__":

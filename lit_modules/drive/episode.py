@@ -8,8 +8,15 @@ the ego departs under SUMO for the frames the model's history needs (as every tr
 sample starts), and from then on a policy drives: each 0.1 s step the four views are
 rendered at the ego pose, the policy predicts waypoints, the waypoint PID turns them into
 steer, throttle and brake, a kinematic bicycle model moves the ego, and SUMO places it with
-``moveToXY`` (``keepRoute=2``) so that every other road user reacts to it. Command and
-target point come from LMDrive's route planners, re-planned from the ego's actual position.
+``moveToXY`` (``keepRoute=0``: on the nearest lane of any edge) so that every other road user
+reacts to it. Command and target point come from LMDrive's route planners, re-planned from
+the ego's actual position.
+
+The ego is never placed off SUMO's network (``keepRoute=2``): libsumo 1.28 then keeps stale
+junction state for it, and its pedestrian model dereferences it at the next step and
+crashes the process (``MSPModel_Striping::addCrossingVehs``). Where the ego drives beyond
+the lanes is scored on its own pose by the lane map, not by SUMO's placement; a pose with
+no lane within ``PLACE_MATCH_M`` ends the drive as a route deviation.
 """
 
 from __future__ import annotations
@@ -60,6 +67,8 @@ from lit_modules.drive.infractions import (
 )
 
 PLAN_SEARCH_M = 40  # how far along the plan the ego's progress may jump in one step
+PLACE_KEEP_ROUTE = 0  # moveToXY: any edge's nearest lane, never off the network
+PLACE_MATCH_M = 100.0  # moveToXY's search radius for that lane (SUMO's default)
 
 
 @dataclass
@@ -448,7 +457,11 @@ class ClosedLoopRunner(EpisodeRunner):
                 libsumo.simulationStep()  # SUMO's expert drives the history frames
             else:
                 control = controller.step(self.policy.waypoints(obs), state.speed)
-                state = self._move(state, control, ego)
+                try:
+                    state = self._move(state, control, ego)
+                except libsumo.TraCIException:
+                    ending = "route_deviation"  # no lane within PLACE_MATCH_M of the ego
+                    break
                 libsumo.simulationStep()
             last = tally.path[-1]
             tally.distance += float(np.hypot(state.x - last[0], state.y - last[1]))
@@ -529,7 +542,16 @@ class ClosedLoopRunner(EpisodeRunner):
         hx, hy = math.cos(nxt.yaw), math.sin(nxt.yaw)
         front = (nxt.x + hx * ego.length / 2.0, nxt.y + hy * ego.length / 2.0)
         angle = (90.0 - math.degrees(nxt.yaw)) % 360.0  # SUMO: clockwise from north
-        libsumo.vehicle.moveToXY(EGO_ID, "", -1, front[0], front[1], angle, keepRoute=2)
+        libsumo.vehicle.moveToXY(
+            EGO_ID,
+            "",
+            -1,
+            front[0],
+            front[1],
+            angle,
+            keepRoute=PLACE_KEEP_ROUTE,
+            matchThreshold=PLACE_MATCH_M,
+        )
         libsumo.vehicle.setSpeed(EGO_ID, nxt.speed)
         return nxt
 

@@ -109,9 +109,12 @@ def test_five_corrupt_files_are_each_reported_by_path_and_nothing_else_is_lost(d
     assert dm.report["splits"]["train"]["skipped_bad_images"] == len(needs_bad)
 
 
-# Long enough fits that kills land inside them: 12 steps, a periodic checkpoint every 2.
-MID_FIT = ["--trainer.max_steps", "12", "--trainer.val_check_interval", "4"]
-MID_FIT += ["--run.checkpoint_every_n_steps", "2"]
+# Fits with room for five kills: 24 steps, a periodic checkpoint every 3. A step of these
+# tiny models takes about 0.1 s, so kills are timed by checkpoints, not by seconds.
+MID_FIT = ["--trainer.max_steps", "24", "--trainer.val_check_interval", "6"]
+MID_FIT += ["--run.checkpoint_every_n_steps", "3"]
+KILL_AFTER_CHECKPOINTS = (1, 2)  # new checkpoint files since the (re)start, drawn per kill
+KILL_JITTER_S = 0.25  # then a random delay below about two steps
 
 
 def _ladder(root: Path, out: Path, configs=("plain_wp", "ru_sidecar")) -> list[str]:
@@ -129,10 +132,11 @@ def _checkpoints(out: Path) -> dict[Path, float]:
 
 @pytest.mark.slow
 def test_a_ladder_killed_five_times_mid_fit_ends_like_an_uninterrupted_one(dataset, tmp_path):
-    """Five SIGKILLs of the whole ladder (its fits too), each once a fit has written a new
-    checkpoint since the ladder (re)started, a random 0-2 s later: so every kill lands
-    inside a fit that has progress to resume. The reruns end exactly like a ladder that
-    never stopped: every run done, each evaluated on test once, the same results."""
+    """Five SIGKILLs of the whole ladder (its fits too), each once its fits have written one
+    or two new checkpoints since the ladder (re)started, a random 0-0.25 s later: so every
+    kill lands inside a fit that has progress to resume, mid-step or mid-save. The reruns
+    end exactly like a ladder that never stopped: every run done, each evaluated on test
+    once, the same results."""
     root = tmp_path / "data"
     shutil.copytree(dataset, root)
     whole = subprocess.run(
@@ -153,16 +157,17 @@ def test_a_ladder_killed_five_times_mid_fit_ends_like_an_uninterrupted_one(datas
             stderr=subprocess.DEVNULL,
             start_new_session=True,  # its fits too: the whole process group dies
         )
+        wanted = rng.choice(KILL_AFTER_CHECKPOINTS)
         deadline = time.monotonic() + 600
         while ladder.poll() is None and time.monotonic() < deadline:
             now = _checkpoints(out) if out.exists() else {}
-            if any(before.get(p) != t for p, t in now.items()):
+            if sum(before.get(p) != t for p, t in now.items()) >= wanted:
                 break
-            time.sleep(0.2)
+            time.sleep(0.02)
         assert ladder.poll() is None, (
             f"the ladder finished before kill {len(kills) + 1} (seed {seed})"
         )
-        delay = rng.uniform(0.0, 2.0)
+        delay = rng.uniform(0.0, KILL_JITTER_S)
         time.sleep(delay)
         os.killpg(ladder.pid, signal.SIGKILL)
         ladder.wait()
@@ -211,7 +216,7 @@ def test_sigterm_to_the_ladder_stops_its_fit_at_a_checkpoint_and_the_rerun_resum
     ladder = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, text=True)
     runs = out / "runs" / "plain_wp"
     deadline = time.monotonic() + 600
-    while not (runs / "seed0" / "checkpoints" / "step-step=2.ckpt").exists():
+    while not (runs / "seed0" / "checkpoints" / "step-step=3.ckpt").exists():
         assert ladder.poll() is None and time.monotonic() < deadline
         time.sleep(0.1)
     ladder.send_signal(signal.SIGTERM)
@@ -227,7 +232,7 @@ def test_sigterm_to_the_ladder_stops_its_fit_at_a_checkpoint_and_the_rerun_resum
             stopped[run] = int(log.split("checkpoint saved at step ")[1].split(":")[0])
             last = run / "checkpoints" / "last.ckpt"
             assert torch.load(last, weights_only=True)["global_step"] == stopped[run]
-    assert runs / "seed0" in stopped and 2 <= stopped[runs / "seed0"] < 12
+    assert runs / "seed0" in stopped and 3 <= stopped[runs / "seed0"] < 24
     assert not list((out / "records").glob("*.parquet"))  # nothing was evaluated
     final = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=900)
     assert final.returncode == 0, final.stdout[-3000:]

@@ -5,6 +5,8 @@ from __future__ import annotations
 import re
 import shutil
 
+import pytest
+
 from reports.__main__ import main as reports_main
 from reports.build import build_report
 
@@ -94,6 +96,41 @@ def _stamp(folder, revision: str) -> None:
             if key in meta:
                 meta[key] = json.dumps({**json.loads(meta[key]), "git_revision": revision})
         pq.write_table(table.replace_schema_metadata(meta), path)
+
+
+def test_the_closed_loop_is_one_commit_of_its_own_checked_by_its_drive_revision(tmp_path):
+    """Checkpoints trained at one commit and driven at a later one publish with the
+    drive's commit; drives from two commits, or a dirty one, are refused by name."""
+    import json
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from datamodules.errors import UserError
+    from reports.publish import DRIVE_KEYS, check_one_clean_revision
+
+    folder = tmp_path / "closed_loop"
+    folder.mkdir()
+
+    def write(name: str, train: str | None, drive: str) -> None:
+        meta = {
+            "train_provenance": json.dumps({"git_revision": train} if train else {}),
+            "drive_provenance": json.dumps({"git_revision": drive}),
+        }
+        table = pa.table({"route": ["a"]}).replace_schema_metadata(meta)
+        pq.write_table(table, folder / f"{name}.parquet")
+
+    write("plain_wp_seed0", "abc123", "def456")
+    write("const_vel", None, "def456")  # a reference: no training provenance
+    assert check_one_clean_revision([folder], DRIVE_KEYS) == "def456"
+    with pytest.raises(UserError, match="abc123"):  # every key: two commits
+        check_one_clean_revision([folder])
+    write("wp_student_seed0", "abc123", "0ff1ce")
+    with pytest.raises(UserError, match="0ff1ce: closed_loop/wp_student_seed0"):
+        check_one_clean_revision([folder], DRIVE_KEYS)
+    write("wp_student_seed0", "abc123", "def456+dirty")
+    with pytest.raises(UserError, match="def456\\+dirty"):
+        check_one_clean_revision([folder], DRIVE_KEYS)
 
 
 def test_publish_needs_one_clean_commit_and_reproduces_the_results(ladder, tmp_path, capsys):

@@ -298,6 +298,55 @@ def test_a_driver_that_never_moves_is_blocked(tiny_route):
     assert 60.0 <= result.duration_s < 61.0 and result.score == result.completion
 
 
+class OffRoadPolicy:
+    """Waypoints 5 m/s straight across the road, 60 degrees left of the ego's heading at
+    handover: it leaves the lanes and the network. It notes SUMO's lane of the ego at every
+    step (the policy runs inside the simulator's process)."""
+
+    needs_images = False
+    name = "off_road"
+
+    def reset(self) -> None:
+        self.heading, self.lanes = None, []
+
+    def waypoints(self, obs) -> np.ndarray:
+        import libsumo
+
+        from datamodules.constants import WAYPOINT_STEP_S, T
+        from datamodules.sim.episode import EGO_ID
+        from lit_modules.drive.episode import to_ego
+
+        self.lanes.append(libsumo.vehicle.getLaneID(EGO_ID))
+        s = obs.state
+        if self.heading is None:
+            self.heading = s.yaw + math.radians(60.0)
+        steps = 5.0 * WAYPOINT_STEP_S * np.arange(1, T + 1)[:, None]
+        points = np.array([s.x, s.y]) + steps * [math.cos(self.heading), math.sin(self.heading)]
+        return to_ego(points, s)
+
+
+def test_a_driver_leaving_the_network_stays_on_sumos_lanes_and_deviates(tiny_route, monkeypatch):
+    """SUMO never holds the ego off its network (libsumo crashes a step after that, in its
+    pedestrian model): beyond the road it is placed on the nearest lane while the drive is
+    scored on the ego's own pose, which leaves the lanes and ends 30 m off the route. With
+    no lane within the placement radius the drive ends as a route deviation at once."""
+    from lit_modules.drive import episode
+    from lit_modules.drive.routes import drive
+
+    setting, expert = tiny_route
+    policy = OffRoadPolicy()
+    result = drive(setting, expert, policy, DriveLimits(warm_frames=5))
+    assert result.ending == "route_deviation", result.ending
+    assert len(policy.lanes) == result.steps - 5 and "" not in policy.lanes
+    assert result.outside_lanes_m > 0 and result.completion < 100.0
+    plan = expert.plan.points
+    assert np.hypot(*(plan - result.path[-1]).T).min() > 25.0  # the ego's pose left the route
+    monkeypatch.setattr(episode, "PLACE_MATCH_M", 1.0)  # no lane within 1 m: out at once
+    near = drive(setting, expert, OffRoadPolicy(), DriveLimits(warm_frames=5))
+    assert near.ending == "route_deviation" and near.steps < result.steps
+    assert np.hypot(*(plan - near.path[-1]).T).min() < 15.0
+
+
 def test_a_trained_model_drives_and_contracts_are_checked(tiny_dataset, ladder):
     from lit_modules.drive.policies import ModelPolicy
     from lit_modules.drive.routes import drive, expert_episode, route_setting
