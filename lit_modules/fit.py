@@ -5,9 +5,9 @@ With no arguments it trains ``ru_sidecar`` (``cpu`` preset) on the embedded ``qu
 dataset, generating the data and its labels first when they are absent. The protocol:
 AdamW, gradient clipping, bf16 where the device has it, max steps, a checkpoint every N
 steps plus ``last.ckpt``, subset validation every M steps, full validation, an epoch
-limit, plateau early stopping, the best checkpoint by validation FDE, and resuming from
-``last.ckpt`` when the run directory has one (from the newest readable periodic checkpoint
-when ``last.ckpt`` was cut short). SIGTERM stops the fit after the current step with a
+limit, plateau early stopping that waits for the convergence rule, the best checkpoint by
+validation FDE, and resuming from ``last.ckpt`` when the run directory has one (from the
+newest readable periodic checkpoint when ``last.ckpt`` was cut short). SIGTERM stops the fit after the current step with a
 ``last.ckpt`` there and exit code 143; every checkpoint is written atomically.
 """
 
@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import torch
-from lightning.pytorch.callbacks import EarlyStopping, ModelCheckpoint
+from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.cli import LightningCLI
 from lightning.pytorch.loggers import CSVLogger
 from lightning.pytorch.utilities import rank_zero_only
@@ -36,6 +36,7 @@ from lit_modules.callbacks import (
     TrainClock,
 )
 from lit_modules.config import ConfigError
+from lit_modules.convergence import ConvergenceStopping
 from lit_modules.frozen_features import build_frozen_features
 from lit_modules.models import looks_at_cameras
 from lit_modules.module import LadderModule
@@ -52,7 +53,8 @@ class RunOptions:
     Args:
         checkpoint_every_n_steps: a periodic checkpoint every N optimizer steps.
         subset_val_every_n_steps: subset validation every M steps (0 disables it).
-        early_stop_patience: full validations without a better FDE before stopping.
+        early_stop_patience: full validations without a better FDE before stopping (and
+            no sooner than the convergence rule allows, ``lit_modules/convergence.py``).
         resume: continue from ``<run>/checkpoints/last.ckpt`` when it exists.
     """
 
@@ -120,7 +122,7 @@ class LadderCLI(LightningCLI):
                 save_last=True,
                 enable_version_counter=False,
             ),
-            EarlyStopping(
+            ConvergenceStopping(
                 monitor=MONITOR, mode="min", patience=run.early_stop_patience, check_finite=False
             ),
             TrainClock(),

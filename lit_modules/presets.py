@@ -283,10 +283,12 @@ GENERATED_DATA: dict[str, str] = {"cpu": "quick"}
 RECIPES: dict[str, dict[str, dict]] = {
     "cpu": {
         # C1 of results/mini-cpu-v2/recipe.md, frozen on validation (seed 0): every row
-        # trained until five full validations, 1,000 steps apart, bring no better FDE, at
-        # most 30,000 steps (max_epochs no longer caps it), sidecar terms scaled.
+        # trained until five full validations, 1,000 steps apart, bring no better FDE and
+        # its best is at most 0.8 of its steps (the convergence rule), sidecar terms
+        # scaled. The budget, 60,000 steps (max_epochs no longer caps it), is twice the
+        # 30,000 under which ten of the published ladder's 42 runs stopped unconverged.
         "converged": {
-            "trainer": {"max_steps": 30000, "max_epochs": -1, "val_check_interval": 1000},
+            "trainer": {"max_steps": 60000, "max_epochs": -1, "val_check_interval": 1000},
             "model": {"config": {"losses": {"scaled": True}}},
             "data": {"config": {"eval_sample_interval": 2}},
             "run": {

@@ -124,7 +124,7 @@ def test_a_recipe_overrides_its_keys_and_keeps_the_rows(tmp_path):
     cli = build_cli([*cmd, "--trainer.default_root_dir", str(tmp_path / "r")])
     c = cli.config
     assert (c.trainer.max_steps, c.trainer.max_epochs, c.trainer.val_check_interval) == (
-        30000,
+        60000,
         -1,
         1000,
     )

@@ -16,6 +16,8 @@ import pyarrow.parquet as pq
 import pytest
 import torch
 import yaml
+from lightning.pytorch.callbacks import EarlyStopping
+from lightning.pytorch.demos.boring_classes import BoringModel
 
 from datamodules.config import DataConfig, LoaderConfig, SplitConfig
 from datamodules.datamodule import LMDriveDataModule
@@ -24,7 +26,7 @@ from lit_modules import export_teacher, fit
 from lit_modules.callbacks import TrainClock
 from lit_modules.checkpoint import load_module, read_checkpoint
 from lit_modules.config import EncoderConfig, LossWeights, ModelConfig, PlannerConfig
-from lit_modules.convergence import Convergence, run_convergence
+from lit_modules.convergence import Convergence, ConvergenceStopping, run_convergence
 from lit_modules.module import LadderModule
 from lit_modules.presets import config_path
 from tests.conftest import FIT_SMALL as SMALL
@@ -402,3 +404,63 @@ def test_convergence_rule():
         "last_step": 11000,
         "converged": True,
     }
+
+
+class _ScriptedFDE(BoringModel):
+    """Logs ``val/fde`` from a script, one value per validation, and ignores its data."""
+
+    def __init__(self, fde: list[float]):
+        super().__init__()
+        self.fde = fde
+        self.validations = 0
+
+    def on_validation_epoch_end(self) -> None:
+        if not self.trainer.sanity_checking:
+            self.validations += 1
+        self.log("val/fde", self.fde[min(self.validations, len(self.fde)) - 1])
+
+
+def _stop_step(stopping, fde: list[float], tmp_path) -> int:
+    trainer = L.Trainer(
+        max_steps=400,
+        max_epochs=-1,
+        val_check_interval=10,
+        check_val_every_n_epoch=None,
+        limit_val_batches=1,
+        num_sanity_val_steps=0,
+        callbacks=[stopping],
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        default_root_dir=tmp_path,
+    )
+    trainer.fit(_ScriptedFDE(fde))
+    return trainer.global_step
+
+
+def test_convergence_stopping_waits_for_a_late_best_and_not_for_an_early_one(tmp_path):
+    # Validations every 10 steps, patience 2. The best at step 90: plain early stopping
+    # ends at 110, where the best is 0.82 of the steps; the rule waits to 120 (90 <= 96).
+    late = [10.0 - k for k in range(9)] + [2.0] * 40
+    plain = EarlyStopping(monitor="val/fde", mode="min", patience=2)
+    waiting = ConvergenceStopping(monitor="val/fde", mode="min", patience=2)
+    assert _stop_step(plain, late, tmp_path) == 110
+    assert _stop_step(waiting, late, tmp_path) == 120
+    assert waiting.best_step == 90 and Convergence(90, 120).converged
+    assert waiting.state_dict()["best_step"] == 90
+    # The best at step 30: both stop after two validations without it, at 50.
+    early = [3.0, 2.0, 1.0] + [2.0] * 40
+    assert _stop_step(EarlyStopping(monitor="val/fde", patience=2), early, tmp_path) == 50
+    assert _stop_step(ConvergenceStopping(monitor="val/fde", patience=2), early, tmp_path) == 50
+
+
+def test_convergence_stopping_resumes_where_it_stopped_waiting():
+    state = ConvergenceStopping(monitor="val/fde", patience=2)
+    state.best_step, state.wait_count, state.best_score = 90, 2, torch.tensor(1.0)
+    resumed = ConvergenceStopping(monitor="val/fde", patience=2)
+    resumed.load_state_dict(state.state_dict())
+    assert (resumed.best_step, resumed.wait_count) == (90, 2)
+    legacy = {k: v for k, v in state.state_dict().items() if k != "best_step"}
+    resumed.load_state_dict(legacy)  # plain early stopping's checkpoint: stops as it would
+    assert resumed.best_step == 0

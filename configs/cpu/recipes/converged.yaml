@@ -1,6 +1,6 @@
 # The converged recipe, cpu preset. Written by python -m lit_modules.presets.
 trainer:
-  max_steps: 30000
+  max_steps: 60000
   max_epochs: -1
   val_check_interval: 1000
 model:
