@@ -428,7 +428,9 @@ def test_history_without_gradient_encodes_the_same_tokens_and_trains_on_the_newe
     newest_only.load_state_dict(full.state_dict())
     images = torch.randint(0, 255, (2, 3, 4, 3, 48, 64), dtype=torch.uint8)
     full.eval(), newest_only.eval()  # same BatchNorm statistics for both passes
-    assert torch.equal(full(images), newest_only(images))
+    # Equal up to rounding: the two paths batch the frames differently, and one thread's
+    # convolution kernels round differently by batch size (1.5e-8 here, tokens ~0.16).
+    torch.testing.assert_close(full(images), newest_only(images), rtol=1e-6, atol=1e-7)
     # The older frames' tokens carry no gradient to the backbone; the newest frame's do.
     newest_only.train()
     tokens = newest_only(images).view(2, 3, -1, 16)
