@@ -7,8 +7,9 @@ AdamW, gradient clipping, bf16 where the device has it, max steps, a checkpoint 
 steps plus ``last.ckpt``, subset validation every M steps, full validation, an epoch
 limit, plateau early stopping that waits for the convergence rule, the best checkpoint by
 validation FDE, and resuming from ``last.ckpt`` when the run directory has one (from the
-newest readable periodic checkpoint when ``last.ckpt`` was cut short). SIGTERM stops the fit after the current step with a
-``last.ckpt`` there and exit code 143; every checkpoint is written atomically.
+newest readable periodic checkpoint when ``last.ckpt`` was cut short). SIGTERM stops the
+fit after the current step with a ``last.ckpt`` there and exit code 143; every checkpoint
+is written atomically.
 """
 
 from __future__ import annotations
