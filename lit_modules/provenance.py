@@ -2,17 +2,35 @@
 
 from __future__ import annotations
 
+import platform
+from pathlib import Path
+
 import torch
 
 from datamodules.provenance import git_revision, versions
 
+CPUINFO = Path("/proc/cpuinfo")
+
+
+def cpu_model(cpuinfo: Path = CPUINFO) -> str:
+    """The processor's model name (Linux's ``/proc/cpuinfo``), else the architecture."""
+    try:
+        for line in cpuinfo.read_text(errors="replace").splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() == "model name" and value.strip():
+                return value.strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
 
 def device_name() -> str:
+    """The accelerator, or the CPU with the instruction set its float32 kernels use: training
+    on another CPU rounds differently and diverges, so the record must say which ran it."""
     if torch.cuda.is_available():
         return torch.cuda.get_device_name(0)
-    import platform
-
-    return f"cpu ({platform.processor() or platform.machine()}, {torch.get_num_threads()} threads)"
+    isa = torch.backends.cpu.get_cpu_capability()
+    return f"cpu ({cpu_model()}, {platform.machine()}, {isa}, {torch.get_num_threads()} threads)"
 
 
 def dataset_fingerprint(datamodule) -> dict:

@@ -4,6 +4,7 @@ export, checkpoint round trips and build-time errors, on a small hand-made datas
 from __future__ import annotations
 
 import json
+import platform
 import random
 import shutil
 import signal
@@ -29,6 +30,7 @@ from lit_modules.config import EncoderConfig, LossWeights, ModelConfig, PlannerC
 from lit_modules.convergence import Convergence, ConvergenceStopping, run_convergence
 from lit_modules.module import LadderModule
 from lit_modules.presets import config_path
+from lit_modules.provenance import cpu_model
 from tests.conftest import FIT_SMALL as SMALL
 from tests.support.lmdrive_fixture import labelled_dataset
 
@@ -86,7 +88,8 @@ def test_fit_checkpoints_provenance_and_resume(dataset, tmp_path, capsys, monkey
         and run_cfg["model"]["config"]["losses"]["dyn"] == 1.0
     )
     prov = entry["provenance"]
-    assert prov["git_revision"] and "torch" in prov["versions"] and prov["device"]
+    assert prov["git_revision"] and "torch" in prov["versions"]
+    assert torch.backends.cpu.get_cpu_capability() in prov["device"]  # the kernels' ISA
     assert prov["precision"] == "32-true" and prov["data"]["splits"]["train"]["routes"] == 9
     assert prov["data"]["generator_hash"]
     metrics = (run / "metrics.csv").read_text()
@@ -108,6 +111,15 @@ def test_fit_checkpoints_provenance_and_resume(dataset, tmp_path, capsys, monkey
     best_step = read_checkpoint(ck / "best.ckpt")["global_step"]
     assert conv.last_step == 9 and conv.best_step == best_step
     assert conv.converged == (best_step <= 0.8 * 9)
+
+
+def test_the_cpu_is_named_by_its_model_or_else_its_architecture(tmp_path):
+    info = tmp_path / "cpuinfo"
+    info.write_text("processor\t: 0\nvendor_id\t: AuthenticAMD\nmodel name\t: AMD EPYC 9B14\n")
+    assert cpu_model(info) == "AMD EPYC 9B14"
+    info.write_text("processor\t: 0\nmodel name\t:\n")
+    assert cpu_model(info) == (platform.processor() or platform.machine())
+    assert cpu_model(tmp_path / "absent") == (platform.processor() or platform.machine())
 
 
 def test_a_cut_short_last_checkpoint_resumes_from_the_newest_readable_one(
