@@ -749,7 +749,12 @@ def closed_loop_results(a: Aligned, ladder: Path, pdm: dict) -> dict:
     return {
         "closed_loop": {
             "table": closed_loop_table(drives),
-            "paired_vs_control": paired_scores(drives, pairs, bootstrap_ci),
+            "paired_vs_control": paired_scores(
+                drives,
+                pairs,
+                bootstrap_ci,
+                lambda grid: two_level_bootstrap_ci(grid, BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED),
+            ),
             "fde_score_spearman": route_score_correlation(drives, route_fde),
             "pdm_score_spearman": route_score_correlation(drives, route_epdms),
             "fde_model_spearman": run_score_correlation(drives, run_fde),

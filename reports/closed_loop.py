@@ -1,7 +1,9 @@
 """Closed-loop results beside the open-loop ones: driving score, route completion, success
-(completed with no infraction) and infractions per 100 km per driver (mean ± std over seeds), the route-paired Δ driving score
-of every row against its matched control with a bootstrap CI, and how well a route's
-open-loop FDE and PDM score predict its closed-loop score (rank correlation over routes)."""
+(completed with no infraction) and infractions per 100 km per driver (mean ± std over
+seeds), the route-paired Δ driving score of every row against its matched control over the
+seeds both were driven on, with the route and the seed × route bootstrap CIs, and how well
+a route's open-loop FDE and PDM score predict its closed-loop score (rank correlation over
+routes)."""
 
 from __future__ import annotations
 
@@ -164,30 +166,45 @@ def closed_loop_table(drives: dict) -> list[dict]:
     return table
 
 
-def route_scores(drives: dict, config: str) -> dict[str, float]:
-    """Driving score per route, averaged over the config's seeds."""
-    runs = [routes for (c, _s), routes in drives.items() if c == config]
+def route_scores(drives: dict, config: str, seeds: list[int] | None = None) -> dict[str, float]:
+    """Driving score per route, averaged over the config's seeds (those in ``seeds``)."""
+    runs = [r for (c, s), r in drives.items() if c == config and (seeds is None or s in seeds)]
     names = sorted(set.intersection(*(set(r) for r in runs))) if runs else []
     return {n: float(np.mean([run[n]["driving_score"] for run in runs])) for n in names}
 
 
-def paired_scores(drives: dict, pairs: list[tuple[str, str]], bootstrap) -> list[dict]:
-    """Route-level Δ driving score = score(row) − score(control), with its 95 % CI."""
+def driven_seeds(drives: dict, config: str) -> list[int]:
+    return sorted(s for c, s in drives if c == config and s is not None)
+
+
+def paired_scores(drives: dict, pairs: list[tuple[str, str]], bootstrap, two_level) -> list[dict]:
+    """Route-level Δ driving score = score(row) − score(control), seed by seed over the
+    seeds both were driven on (a row's later seeds wait for its control's), averaged over
+    them: the route bootstrap's 95 % CI (``bootstrap(d[route])``) and, from two seeds on,
+    the two-level one that resamples seeds too (``two_level(d[seed, route])``)."""
     out = []
     for config, control in pairs:
-        a, b = route_scores(drives, config), route_scores(drives, control)
-        routes = sorted(set(a) & set(b))
+        seeds = sorted(set(driven_seeds(drives, config)) & set(driven_seeds(drives, control)))
+        by_seed = [
+            (route_scores(drives, config, [s]), route_scores(drives, control, [s])) for s in seeds
+        ]
+        routes = sorted(set.intersection(*(set(a) & set(b) for a, b in by_seed))) if seeds else []
         if not routes:
             continue
-        d = np.array([a[r] - b[r] for r in routes])
+        grid = np.array([[a[r] - b[r] for r in routes] for a, b in by_seed])
+        d = grid.mean(axis=0)
         lo, hi = bootstrap(d)
+        slo, shi = two_level(grid) if len(seeds) > 1 and len(routes) > 1 else (None, None)
         out.append(
             {
                 "config": config,
                 "control": control,
+                "seeds": seeds,
                 "mean_delta": float(d.mean()),
                 "ci_low": lo,
                 "ci_high": hi,
+                "ci_seed_route_low": slo,
+                "ci_seed_route_high": shi,
                 "wins": int((d > 0).sum()),
                 "routes": len(d),
             }

@@ -165,6 +165,18 @@ def _rho(entry: dict | None) -> str:
     return DASH if not entry or entry.get("rho") is None else f"{entry['rho']:+.2f}"
 
 
+def _seeds_clause(r: dict) -> str:
+    seeds = r.get("seeds")
+    if not seeds:
+        return ""
+    return f" (seed {seeds[0]})" if len(seeds) == 1 else f" (seeds {', '.join(map(str, seeds))})"
+
+
+def _seed_route_clause(r: dict) -> str:
+    lo, hi = r.get("ci_seed_route_low"), r.get("ci_seed_route_high")
+    return "" if lo is None else f", [{lo:+.1f}, {hi:+.1f}] over seeds and routes"
+
+
 def closed_loop_markdown(results: dict) -> str:
     """The closed-loop tables: whole routes per driver, the route-paired Δ driving score
     against the matched control, the scripted suite's success per type (Wilson 95 % CI,
@@ -184,9 +196,9 @@ def closed_loop_markdown(results: dict) -> str:
         )
     out = ["\n".join(lines)]
     paired = [
-        f"- `{r['config']}` vs `{r['control']}`: route-paired Δ driving score "
-        f"{r['mean_delta']:+.1f}, 95 % CI [{r['ci_low']:+.1f}, {r['ci_high']:+.1f}], "
-        f"{r['wins']}/{r['routes']} route wins"
+        f"- `{r['config']}` vs `{r['control']}`{_seeds_clause(r)}: route-paired Δ driving "
+        f"score {r['mean_delta']:+.1f}, 95 % CI [{r['ci_low']:+.1f}, {r['ci_high']:+.1f}] "
+        f"over routes{_seed_route_clause(r)}, {r['wins']}/{r['routes']} route wins"
         for r in cl["paired_vs_control"]
     ]
     if paired:

@@ -344,6 +344,36 @@ def test_a_row_worse_than_its_control_reads_higher_not_a_negative_reduction() ->
     assert better == "- `ru_no_dyn` vs `wp_student`: FDE 1.500 vs 2.000 m, 25.0 % lower"
 
 
+def test_a_closed_loop_comparison_names_its_seeds_and_both_intervals() -> None:
+    from reports.markdown import closed_loop_markdown
+
+    def row(config: str, seeds: list[int], seed_route: tuple | None) -> dict:
+        lo, hi = seed_route or (None, None)
+        return {
+            "config": config,
+            "control": "wp_student",
+            "seeds": seeds,
+            "mean_delta": 1.25,
+            "ci_low": -2.0,
+            "ci_high": 5.2,
+            "ci_seed_route_low": lo,
+            "ci_seed_route_high": hi,
+            "wins": 21,
+            "routes": 48,
+        }
+
+    pairs = [row("ru_sidecar", [0, 1, 2], (-4.44, 7.0)), row("ru_no_dyn", [0], None)]
+    text = closed_loop_markdown({"closed_loop": {"table": [], "paired_vs_control": pairs}})
+    assert (
+        "- `ru_sidecar` vs `wp_student` (seeds 0, 1, 2): route-paired Δ driving score +1.2, "
+        "95 % CI [-2.0, +5.2] over routes, [-4.4, +7.0] over seeds and routes, 21/48 route wins"
+    ) in text.splitlines()
+    assert (
+        "- `ru_no_dyn` vs `wp_student` (seed 0): route-paired Δ driving score +1.2, "
+        "95 % CI [-2.0, +5.2] over routes, 21/48 route wins"
+    ) in text.splitlines()
+
+
 def test_published_checkpoints_are_weights_only_and_reproduce_their_records(
     ladder, tmp_path, capsys, monkeypatch
 ):

@@ -419,6 +419,7 @@ def test_closed_loop_analysis_by_hand(tmp_path):
         route_score_correlation,
         run_score_correlation,
     )
+    from reports.variance_components import two_level_bootstrap_ci
 
     write = drive_cli.write_records
     write(
@@ -458,10 +459,25 @@ def test_closed_loop_analysis_by_hand(tmp_path):
     assert ru["completed"] == 0.5 and ru["km"] == 4.0
     assert ru["per_100km"]["collision_vehicle"] == pytest.approx(25.0)  # 1 per 4 km
     assert table["wp_student"]["per_100km"]["red_light"] == pytest.approx(50.0)
-    (p,) = paired_scores(drives, [("ru_sidecar", "wp_student")], bootstrap_ci)
-    # Route a: (60 + 100) / 2 - 50 = 30; route b: (80 + 40) / 2 - 70 = -10.
-    assert p["mean_delta"] == pytest.approx(10.0) and p["wins"] == 1 and p["routes"] == 2
-    assert p["ci_low"] == pytest.approx(-10.0) and p["ci_high"] == pytest.approx(30.0)
+
+    def two_level(grid):
+        return two_level_bootstrap_ci(grid, 10_000, 0)
+
+    (p,) = paired_scores(drives, [("ru_sidecar", "wp_student")], bootstrap_ci, two_level)
+    # Paired over seed 0 only (the control's seed 1 is not driven yet): 60 - 50, 80 - 70.
+    assert p["seeds"] == [0] and p["mean_delta"] == pytest.approx(10.0) and p["wins"] == 2
+    assert (p["ci_low"], p["ci_high"]) == pytest.approx((10.0, 10.0))
+    assert p["ci_seed_route_low"] is None  # one seed: no seed-aware interval
+    write(tmp_path, "wp_student_seed1", {}, [_row("a", 80.0, 80.0), _row("b", 60.0, 60.0)])
+    (p,) = paired_scores(
+        load_drives(tmp_path), [("ru_sidecar", "wp_student")], bootstrap_ci, two_level
+    )
+    # d[seed, route] = [[10, 10], [100 - 80, 40 - 60]] = [[10, 10], [20, -20]]: route means
+    # 15 and -5. Resampling seed 1 twice and route b twice (p = 1/16 > 2.5 %) gives -20,
+    # seed 1 and route a twice +20, so the seed × route interval is [-20, +20].
+    assert p["seeds"] == [0, 1] and p["mean_delta"] == pytest.approx(5.0) and p["wins"] == 1
+    assert (p["ci_low"], p["ci_high"]) == pytest.approx((-5.0, 15.0))
+    assert (p["ci_seed_route_low"], p["ci_seed_route_high"]) == pytest.approx((-20.0, 20.0))
     rho = route_score_correlation(drives, {"ru_sidecar": {"a": 1.0, "b": 2.0}})
     assert rho == {"ru_sidecar": None}  # under three routes: no correlation
     # Across runs: FDE 2, 1, 3 against mean scores 70, 70, 60 (a run not driven is left
