@@ -20,6 +20,8 @@ from datamodules.files import atomic_write
 from datamodules.progress import every_s, on_terminal, progress_line
 from lit_modules.metrics import ADE, FDE
 
+STEP_PREFIX = "step-step="  # the periodic checkpoints' names: filename "step-{step}"
+
 
 class SubsetValidation(L.Callback):
     """Every ``every_n_steps`` optimizer steps, ADE/FDE on the DataModule's fixed validation
@@ -53,15 +55,33 @@ class SubsetValidation(L.Callback):
         trainer.progress_bar_metrics["val_subset/fde"] = float(values["val_subset/fde"])
 
 
+def periodic_checkpoints(ckpt_dir: Path) -> list[Path]:
+    """A run's ``step-step=<N>.ckpt`` files, newest step first."""
+    return sorted(
+        ckpt_dir.glob(f"{STEP_PREFIX}*.ckpt"),
+        key=lambda p: int(p.stem.removeprefix(STEP_PREFIX)),
+        reverse=True,
+    )
+
+
 class StepCheckpoint(ModelCheckpoint):
     """``step-{step}.ckpt`` every N optimizer steps and ``last.ckpt``. At a step that also
     validates, the save waits for the end of that validation: Lightning resumes past the
     validation of the step it resumes from, so the state it restores must already hold it
-    (the best checkpoint's score and path, early stopping's count)."""
+    (the best checkpoint's score and path, early stopping's count). Only the newest
+    ``keep`` periodic files stay (``-1``: all), counted on disk rather than in Lightning's
+    top-k state, so a resumed run or one whose ``keep`` changed prunes the same way."""
 
-    def __init__(self, **kwargs):
+    def __init__(self, keep: int = -1, **kwargs):
         super().__init__(**kwargs)
+        self.keep = keep
         self._after_validation = False
+
+    def _save_checkpoint(self, trainer, filepath: str) -> None:
+        super()._save_checkpoint(trainer, filepath)
+        if self.keep > 0 and trainer.is_global_zero:
+            for old in periodic_checkpoints(Path(filepath).parent)[self.keep :]:
+                old.unlink(missing_ok=True)
 
     def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
         every = self._every_n_train_steps

@@ -35,6 +35,7 @@ from lit_modules.callbacks import (
     StepCheckpoint,
     SubsetValidation,
     TrainClock,
+    periodic_checkpoints,
 )
 from lit_modules.config import ConfigError
 from lit_modules.convergence import ConvergenceStopping
@@ -57,12 +58,23 @@ class RunOptions:
         early_stop_patience: full validations without a better FDE before stopping (and
             no sooner than the convergence rule allows, ``lit_modules/convergence.py``).
         resume: continue from ``<run>/checkpoints/last.ckpt`` when it exists.
+        keep_step_checkpoints: the newest K periodic checkpoints are kept, the older ones
+            deleted (-1 keeps every one): a long budget would otherwise fill the disk, and
+            a ``last.ckpt`` cut short needs only the newest readable one to fall back on.
     """
 
     checkpoint_every_n_steps: int = 1000
     subset_val_every_n_steps: int = 2000
     early_stop_patience: int = 4
     resume: bool = True
+    keep_step_checkpoints: int = 3
+
+    def __post_init__(self) -> None:
+        if self.keep_step_checkpoints == 0 or self.keep_step_checkpoints < -1:
+            raise ConfigError(
+                f"run.keep_step_checkpoints is {self.keep_step_checkpoints}: keep at least "
+                "one periodic checkpoint (a cut-short last.ckpt falls back on it), or -1 for all"
+            )
 
 
 def bf16_supported() -> bool:
@@ -116,6 +128,7 @@ class LadderCLI(LightningCLI):
             # In place too: a run resumed from an older periodic checkpoint (its last.ckpt
             # cut short) writes the same step names again, not step-…-v1.ckpt beside them.
             StepCheckpoint(
+                keep=run.keep_step_checkpoints,
                 dirpath=ckpt_dir,
                 filename="step-{step}",
                 every_n_train_steps=run.checkpoint_every_n_steps,
@@ -164,11 +177,7 @@ def resume_point(ckpt_dir: Path) -> tuple[Path, int] | None:
     last = ckpt_dir / "last.ckpt"
     if not last.exists():
         return None
-    periodic = sorted(
-        ckpt_dir.glob("step-step=*.ckpt"),
-        key=lambda p: int(p.stem.removeprefix("step-step=")),
-        reverse=True,
-    )
+    periodic = periodic_checkpoints(ckpt_dir)
     failures = []
     for path in (last, *periodic):
         try:

@@ -100,9 +100,13 @@ def test_fit_checkpoints_provenance_and_resume(dataset, tmp_path, capsys, monkey
     assert prov["data"]["frame_cache"]["key"] == "64x48_v0123"
     clock = _train_seconds(run)
     assert [s for s, _ in clock] == [2, 5] and 0 < clock[0][1] < clock[1][1]
-    # Resume from last.ckpt and carry on to step 9.
-    assert _fit("ru_sidecar", dataset, run, 9) == 0
+    # Resume from last.ckpt and carry on to step 9, keeping the newest two periodic ones.
+    assert _fit("ru_sidecar", dataset, run, 9, "--run.keep_step_checkpoints", "2") == 0
     assert "resuming from" in capsys.readouterr().out
+    assert sorted(p.name for p in ck.glob("step-*.ckpt")) == [
+        "step-step=6.ckpt",
+        "step-step=9.ckpt",
+    ]
     assert read_checkpoint(ck / "last.ckpt")["global_step"] == 9
     # The training clock goes on from where the resumed run left it.
     resumed = _train_seconds(run)
@@ -241,6 +245,9 @@ def test_build_time_errors(dataset, tmp_path, capsys):
     assert _fit("wp_student", dataset, tmp_path / "d", 2, "--model.config.losses.wpd", "0.05") == 2
     assert "provides no teacher targets" in capsys.readouterr().err
     assert _fit("const_vel", dataset, tmp_path / "e", 2) == 2
+    capsys.readouterr()
+    assert _fit("plain_wp", dataset, tmp_path / "f", 2, "--run.keep_step_checkpoints", "0") == 2
+    assert "run.keep_step_checkpoints is 0: keep at least one" in capsys.readouterr().err
 
 
 def test_teacher_export_feeds_teacher_aligned_training(dataset, tmp_path, capsys):
