@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import platform
 from pathlib import Path
 
@@ -24,13 +25,18 @@ def cpu_model(cpuinfo: Path = CPUINFO) -> str:
     return platform.processor() or platform.machine()
 
 
+@functools.cache  # every checkpoint save asks; the processor does not change
+def _this_cpu() -> str:
+    return cpu_model()
+
+
 def device_name() -> str:
     """The accelerator, or the CPU with the instruction set its float32 kernels use: training
     on another CPU rounds differently and diverges, so the record must say which ran it."""
     if torch.cuda.is_available():
         return torch.cuda.get_device_name(0)
     isa = torch.backends.cpu.get_cpu_capability()
-    return f"cpu ({cpu_model()}, {platform.machine()}, {isa}, {torch.get_num_threads()} threads)"
+    return f"cpu ({_this_cpu()}, {platform.machine()}, {isa}, {torch.get_num_threads()} threads)"
 
 
 def dataset_fingerprint(datamodule) -> dict:

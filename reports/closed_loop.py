@@ -166,9 +166,9 @@ def closed_loop_table(drives: dict) -> list[dict]:
     return table
 
 
-def route_scores(drives: dict, config: str, seeds: list[int] | None = None) -> dict[str, float]:
-    """Driving score per route, averaged over the config's seeds (those in ``seeds``)."""
-    runs = [r for (c, s), r in drives.items() if c == config and (seeds is None or s in seeds)]
+def route_scores(drives: dict, config: str) -> dict[str, float]:
+    """Driving score per route, averaged over the config's seeds."""
+    runs = [routes for (c, _s), routes in drives.items() if c == config]
     names = sorted(set.intersection(*(set(r) for r in runs))) if runs else []
     return {n: float(np.mean([run[n]["driving_score"] for run in runs])) for n in names}
 
@@ -185,13 +185,13 @@ def paired_scores(drives: dict, pairs: list[tuple[str, str]], bootstrap, two_lev
     out = []
     for config, control in pairs:
         seeds = sorted(set(driven_seeds(drives, config)) & set(driven_seeds(drives, control)))
-        by_seed = [
-            (route_scores(drives, config, [s]), route_scores(drives, control, [s])) for s in seeds
-        ]
-        routes = sorted(set.intersection(*(set(a) & set(b) for a, b in by_seed))) if seeds else []
+        runs = [(drives[(config, s)], drives[(control, s)]) for s in seeds]
+        routes = sorted(set.intersection(*(set(a) & set(b) for a, b in runs))) if seeds else []
         if not routes:
             continue
-        grid = np.array([[a[r] - b[r] for r in routes] for a, b in by_seed])
+        grid = np.array(
+            [[a[r]["driving_score"] - b[r]["driving_score"] for r in routes] for a, b in runs]
+        )
         d = grid.mean(axis=0)
         lo, hi = bootstrap(d)
         slo, shi = two_level(grid) if len(seeds) > 1 and len(routes) > 1 else (None, None)
