@@ -1,5 +1,5 @@
-"""Training-protocol callbacks: subset validation every M steps; the periodic checkpoint
-that a resumed run continues from; the checkpoint a SIGTERM leaves; the training clock;
+"""Training-protocol callbacks: subset validation every M steps; the learning rate cut on a
+validation plateau; the periodic checkpoint that a resumed run continues from; the checkpoint a SIGTERM leaves; the training clock;
 progress lines without a terminal; and the checkpoint writer that makes every checkpoint
 atomic."""
 
@@ -53,6 +53,54 @@ class SubsetValidation(L.Callback):
             logger.log_metrics({k: float(v) for k, v in values.items()}, step=step)
         trainer.callback_metrics.update(values)
         trainer.progress_bar_metrics["val_subset/fde"] = float(values["val_subset/fde"])
+
+
+class PlateauDecay(L.Callback):
+    """The learning rate multiplied by ``factor`` after ``patience`` + 1 full validations
+    in a row without a better ``monitor``, at most ``decays`` times (torch's
+    ``ReduceLROnPlateau``, stepped at each full validation). Lightning's own plateau
+    scheduling counts steps within an epoch, which drifts from ``val_check_interval``
+    once an epoch ends; this runs where the validation does. It steps before the
+    checkpoints of that validation are written (Lightning calls checkpoint callbacks
+    last), so a resumed run decays where an uninterrupted one does. The rate each
+    validation's steps trained at is logged as ``lr``."""
+
+    KEY = "lr"
+
+    def __init__(self, monitor: str, patience: int, factor: float, decays: int):
+        self.monitor, self.patience, self.factor, self.decays = monitor, patience, factor, decays
+        self.scheduler: torch.optim.lr_scheduler.ReduceLROnPlateau | None = None
+        self._pending: dict | None = None
+
+    def on_train_start(self, trainer, pl_module) -> None:
+        # The floor from the module's base rate: a resumed optimizer's rate may be cut.
+        floor = pl_module.lr * self.factor**self.decays
+        self.scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(
+            trainer.optimizers[0],
+            mode="min",
+            factor=self.factor,
+            patience=self.patience,
+            min_lr=floor,
+        )
+        if self._pending is not None:
+            self.scheduler.load_state_dict(self._pending)
+            self._pending = None
+
+    def on_validation_epoch_end(self, trainer, pl_module) -> None:
+        if not trainer.sanity_checking and trainer.optimizers:
+            pl_module.log(self.KEY, trainer.optimizers[0].param_groups[0]["lr"])
+
+    def on_validation_end(self, trainer, pl_module) -> None:
+        score = trainer.callback_metrics.get(self.monitor)
+        if trainer.sanity_checking or self.scheduler is None or score is None:
+            return
+        self.scheduler.step(float(score))
+
+    def state_dict(self) -> dict:
+        return self.scheduler.state_dict() if self.scheduler is not None else {}
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        self._pending = state_dict or None
 
 
 def periodic_checkpoints(ckpt_dir: Path) -> list[Path]:

@@ -30,6 +30,7 @@ from datamodules.datamodule import LMDriveDataModule
 from datamodules.errors import EXIT_TERMINATED, command
 from lit_modules.callbacks import (
     AtomicCheckpointIO,
+    PlateauDecay,
     ProgressLog,
     SaveOnTerminate,
     StepCheckpoint,
@@ -61,6 +62,13 @@ class RunOptions:
         keep_step_checkpoints: the newest K periodic checkpoints are kept, the older ones
             deleted (-1 keeps every one): a long budget would otherwise fill the disk, and
             a ``last.ckpt`` cut short needs only the newest readable one to fall back on.
+        lr_decays: how many times the learning rate may be cut on a validation plateau
+            (0: never, the constant rate). Each cut multiplies it by ``lr_decay_factor``
+            after ``lr_decay_patience`` + 1 full validations without a better FDE
+            (``callbacks.PlateauDecay``).
+        lr_decay_factor: the factor of each cut, in (0, 1).
+        lr_decay_patience: validations without a better FDE that a cut waits beyond the
+            first.
     """
 
     checkpoint_every_n_steps: int = 1000
@@ -68,8 +76,21 @@ class RunOptions:
     early_stop_patience: int = 4
     resume: bool = True
     keep_step_checkpoints: int = 3
+    lr_decays: int = 0
+    lr_decay_factor: float = 0.5
+    lr_decay_patience: int = 1
 
     def __post_init__(self) -> None:
+        if self.lr_decays < 0 or self.lr_decay_patience < 0:
+            raise ConfigError(
+                f"run.lr_decays ({self.lr_decays}) and run.lr_decay_patience "
+                f"({self.lr_decay_patience}) count validations and cuts: give 0 or more"
+            )
+        if not 0.0 < self.lr_decay_factor < 1.0:
+            raise ConfigError(
+                f"run.lr_decay_factor is {self.lr_decay_factor}: a cut multiplies the rate "
+                "by a factor strictly between 0 and 1 (e.g. 0.5)"
+            )
         if self.keep_step_checkpoints == 0 or self.keep_step_checkpoints < -1:
             raise ConfigError(
                 f"run.keep_step_checkpoints is {self.keep_step_checkpoints}: keep at least "
@@ -145,6 +166,10 @@ class LadderCLI(LightningCLI):
         ]
         if run.subset_val_every_n_steps > 0:
             callbacks.append(SubsetValidation(run.subset_val_every_n_steps))
+        if run.lr_decays > 0:
+            callbacks.append(
+                PlateauDecay(MONITOR, run.lr_decay_patience, run.lr_decay_factor, run.lr_decays)
+            )
         # Chosen once, here, for the logger's kept rows and for fit's ckpt_path alike.
         self.resume_from = resume_point(ckpt_dir) if run.resume else None
         if cfg.get("logger") in (None, True):
@@ -233,6 +258,11 @@ def main(args: list[str] | None = None) -> int:
         raise ConfigError(
             f"{model.cfg.config_id} has no parameters to train; evaluate it with "
             "python -m lit_modules.evaluate --config"
+        )
+    if cli.config_init["run"].lr_decays > 0 and model.lr_schedule != "constant":
+        raise ConfigError(
+            f"run.lr_decays cuts a constant rate on plateaus; model.lr_schedule is "
+            f"{model.lr_schedule!r}: set it to constant, or run.lr_decays to 0"
         )
     model.run_config = cli.parser.dump(cli.config, format="yaml", skip_none=False)
     encoder = getattr(model.model, "encoder", None)

@@ -24,7 +24,7 @@ from datamodules.config import DataConfig, LoaderConfig, SplitConfig
 from datamodules.datamodule import LMDriveDataModule
 from datamodules.errors import EXIT_TERMINATED
 from lit_modules import export_teacher, fit
-from lit_modules.callbacks import TrainClock
+from lit_modules.callbacks import PlateauDecay, TrainClock
 from lit_modules.checkpoint import load_module, read_checkpoint
 from lit_modules.config import EncoderConfig, LossWeights, ModelConfig, PlannerConfig
 from lit_modules.convergence import Convergence, ConvergenceStopping, run_convergence
@@ -248,6 +248,11 @@ def test_build_time_errors(dataset, tmp_path, capsys):
     capsys.readouterr()
     assert _fit("plain_wp", dataset, tmp_path / "f", 2, "--run.keep_step_checkpoints", "0") == 2
     assert "run.keep_step_checkpoints is 0: keep at least one" in capsys.readouterr().err
+    assert _fit("plain_wp", dataset, tmp_path / "g", 2, "--run.lr_decay_factor", "1.0") == 2
+    assert "run.lr_decay_factor is 1.0: a cut multiplies" in capsys.readouterr().err
+    cosine = ("--run.lr_decays", "2", "--model.lr_schedule", "cosine")
+    assert _fit("plain_wp", dataset, tmp_path / "h", 2, *cosine) == 2
+    assert "set it to constant, or run.lr_decays to 0" in capsys.readouterr().err
 
 
 def test_teacher_export_feeds_teacher_aligned_training(dataset, tmp_path, capsys):
@@ -483,3 +488,63 @@ def test_convergence_stopping_resumes_where_it_stopped_waiting():
     legacy = {k: v for k, v in state.state_dict().items() if k != "best_step"}
     resumed.load_state_dict(legacy)  # plain early stopping's checkpoint: stops as it would
     assert resumed.best_step == 0
+
+
+class _FDEByStep(BoringModel):
+    """Logs ``val/fde`` from a script indexed by the validation's step (every 10 steps),
+    so a resumed fit reads the same script, and records the rate each step trains at."""
+
+    lr = 0.1  # BoringModel's SGD rate, which PlateauDecay reads as the base
+
+    def __init__(self, fde: list[float]):
+        super().__init__()
+        self.fde = fde
+        self.lrs: dict[int, float] = {}
+
+    def configure_optimizers(self):
+        return torch.optim.SGD(self.parameters(), lr=self.lr)  # BoringModel's, without a StepLR
+
+    def on_train_batch_start(self, batch, batch_idx) -> None:
+        self.lrs[self.trainer.global_step] = self.trainer.optimizers[0].param_groups[0]["lr"]
+
+    def on_validation_epoch_end(self) -> None:
+        self.log("val/fde", self.fde[self.trainer.global_step // 10 - 1])
+
+
+def _plateau_fit(model, steps: int, tmp_path, ckpt_path=None) -> L.Trainer:
+    trainer = L.Trainer(
+        max_steps=steps,
+        max_epochs=-1,
+        val_check_interval=10,
+        check_val_every_n_epoch=None,
+        limit_val_batches=1,
+        num_sanity_val_steps=0,
+        callbacks=[PlateauDecay("val/fde", patience=1, factor=0.5, decays=2)],
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        default_root_dir=tmp_path,
+    )
+    trainer.fit(model, ckpt_path=ckpt_path)
+    return trainer
+
+
+def test_plateau_decay_cuts_after_a_stall_down_to_its_floor_and_resumes_alike(tmp_path):
+    # Best at the validation of step 30; those of 40 and 50 bring none (patience 1): the
+    # rate halves after step 50; two more without a better FDE halve it after step 70;
+    # after that it stays at the floor, 0.1 * 0.5**2. A better FDE at step 90 resets the
+    # count, which the floor makes moot.
+    fde = [5.0, 4.0, 3.0, 3.5, 3.2, 3.1, 3.3, 3.4, 2.0, 2.5, 2.6, 2.7]
+    whole = _FDEByStep(fde)
+    _plateau_fit(whole, 120, tmp_path)
+    expected = {**dict.fromkeys(range(50), 0.1), **dict.fromkeys(range(50, 70), 0.05)}
+    expected |= dict.fromkeys(range(70, 120), 0.025)
+    assert whole.lrs == pytest.approx(expected)
+    # Stopped after step 60's validation (one cut, one validation into the next stall)
+    # and resumed: the rest trains at the same rates.
+    first = _FDEByStep(fde)
+    _plateau_fit(first, 60, tmp_path).save_checkpoint(tmp_path / "at60.ckpt")
+    resumed = _FDEByStep(fde)
+    _plateau_fit(resumed, 120, tmp_path, ckpt_path=tmp_path / "at60.ckpt")
+    assert resumed.lrs == pytest.approx({s: expected[s] for s in range(60, 120)})
