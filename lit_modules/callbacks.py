@@ -1,7 +1,7 @@
-"""Training-protocol callbacks: subset validation every M steps; the learning rate cut on a
-validation plateau; the periodic checkpoint that a resumed run continues from; the checkpoint a SIGTERM leaves; the training clock;
-progress lines without a terminal; and the checkpoint writer that makes every checkpoint
-atomic."""
+"""Training-protocol callbacks: subset validation every M steps; the learning rate cut on
+a validation plateau; the periodic checkpoint that a resumed run continues from; the
+checkpoint a SIGTERM leaves; the training clock; progress lines without a terminal; and
+the checkpoint writer that makes every checkpoint atomic."""
 
 from __future__ import annotations
 
