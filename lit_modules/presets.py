@@ -282,19 +282,21 @@ GENERATED_DATA: dict[str, str] = {"cpu": "quick"}
 # ``ladder --recipe NAME``), the same for every row of the ladder.
 RECIPES: dict[str, dict[str, dict]] = {
     "cpu": {
-        # C1 of results/mini-cpu-v2/recipe.md, frozen on validation (seed 0): every row
-        # trained until five full validations, 1,000 steps apart, bring no better FDE and
-        # its best is at most 0.8 of its steps (the convergence rule), sidecar terms
-        # scaled. The budget, 60,000 steps (max_epochs no longer caps it), is twice the
-        # 30,000 under which ten of the published ladder's 42 runs stopped unconverged.
+        # C4 of results/mini-cpu-v3/recipe.md, frozen on validation (seed 0): every row
+        # trained at 2e-4, the rate halved after five full validations (1,000 steps
+        # apart) without a better FDE, at most three times, and stopped after ten without
+        # one once its best is at most 0.8 of its steps (the convergence rule); sidecar
+        # terms scaled. The budget, 150,000 steps, is 1.6 times the longest stop measured.
         "converged": {
-            "trainer": {"max_steps": 60000, "max_epochs": -1, "val_check_interval": 1000},
+            "trainer": {"max_steps": 150000, "max_epochs": -1, "val_check_interval": 1000},
             "model": {"config": {"losses": {"scaled": True}}},
             "data": {"config": {"eval_sample_interval": 2}},
             "run": {
                 "checkpoint_every_n_steps": 1000,
                 "subset_val_every_n_steps": 0,
-                "early_stop_patience": 5,
+                "early_stop_patience": 10,
+                "lr_decays": 3,
+                "lr_decay_patience": 4,
             },
         },
     },

@@ -124,11 +124,12 @@ def test_a_recipe_overrides_its_keys_and_keeps_the_rows(tmp_path):
     cli = build_cli([*cmd, "--trainer.default_root_dir", str(tmp_path / "r")])
     c = cli.config
     assert (c.trainer.max_steps, c.trainer.max_epochs, c.trainer.val_check_interval) == (
-        60000,
+        150000,
         -1,
         1000,
     )
-    assert c.run.early_stop_patience == 5 and c.data.config.eval_sample_interval == 2
+    assert (c.run.early_stop_patience, c.run.lr_decays, c.run.lr_decay_patience) == (10, 3, 4)
+    assert c.data.config.eval_sample_interval == 2
     rendered = render("ru_sidecar", "cpu")["data"]["config"]
     assert c.data.config.sample_interval == rendered["sample_interval"]
     losses = vars(c.model.config.losses)

@@ -1,6 +1,6 @@
 # The converged recipe, cpu preset. Written by python -m lit_modules.presets.
 trainer:
-  max_steps: 60000
+  max_steps: 150000
   max_epochs: -1
   val_check_interval: 1000
 model:
@@ -13,4 +13,6 @@ data:
 run:
   checkpoint_every_n_steps: 1000
   subset_val_every_n_steps: 0
-  early_stop_patience: 5
+  early_stop_patience: 10
+  lr_decays: 3
+  lr_decay_patience: 4
